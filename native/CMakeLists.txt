@@ -1,0 +1,56 @@
+# Debian ships OpenVDB's find module outside CMake's default search path.
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
+find_package(TBB REQUIRED)
+
+# ---- the engine: C++ only, no Python headers ------------------------------------------------------
+add_library(snowengine STATIC
+  engine/src/DualLevelSet.cc
+  engine/src/Interrupter.cc
+  engine/src/Measure.cc
+  engine/src/Mesh.cc
+  engine/src/Meshing.cc
+  engine/src/ScanConvert.cc
+  engine/src/VdbFile.cc
+)
+target_include_directories(snowengine PUBLIC engine/include)
+target_link_libraries(snowengine PUBLIC OpenVDB::openvdb TBB::tbb)
+target_compile_definitions(snowengine PRIVATE SNOWBUILD_VERSION="${PROJECT_VERSION}")
+target_compile_options(snowengine PRIVATE -Wall -Wextra)
+
+# ---- the Python module: one thin binding file ------------------------------------------------------
+# Blender and the tests use Debian's /usr/bin/python3 (3.11); a pyenv python3 on PATH must not win.
+if(NOT Python3_EXECUTABLE)
+  set(Python3_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(pybind11 CONFIG REQUIRED)
+
+# NO_EXTRAS: no LTO, which triples link time for no measurable gain in a binding layer.
+pybind11_add_module(_core NO_EXTRAS bindings/module.cc)
+target_link_libraries(_core PRIVATE snowengine)
+# OpenVDB's template statics (tree type names, registries) must resolve to one copy across libopenvdb
+# and this module; pybind11's default hidden visibility splits them and openvdb::initialize() crashes.
+set_target_properties(_core PROPERTIES
+  LIBRARY_OUTPUT_DIRECTORY "${SNOWBUILD_PYTHON_DIR}/snowbuild"
+  CXX_VISIBILITY_PRESET default
+  VISIBILITY_INLINES_HIDDEN OFF)
+
+file(GLOB SNOWBUILD_PY_SOURCES CONFIGURE_DEPENDS
+  "${CMAKE_CURRENT_SOURCE_DIR}/snowbuild/*.py" "${CMAKE_CURRENT_SOURCE_DIR}/snowbuild/*.pyi")
+set(_copied "")
+foreach(src ${SNOWBUILD_PY_SOURCES})
+  get_filename_component(name "${src}" NAME)
+  set(dst "${SNOWBUILD_PYTHON_DIR}/snowbuild/${name}")
+  add_custom_command(OUTPUT "${dst}" COMMAND ${CMAKE_COMMAND} -E copy "${src}" "${dst}" DEPENDS "${src}")
+  list(APPEND _copied "${dst}")
+endforeach()
+file(WRITE "${SNOWBUILD_PYTHON_DIR}/snowbuild/py.typed" "")
+add_custom_target(snowbuild_python ALL DEPENDS ${_copied} _core)
+
+if(SNOWBUILD_TESTS)
+  add_subdirectory(tests)
+endif()
+if(SNOWBUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

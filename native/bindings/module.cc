@@ -1,0 +1,312 @@
+// The thin pybind11 layer over the engine: numpy in and out with shape and dtype checks, the GIL
+// released around every long call, engine exceptions mapped onto Python ones. No logic lives here.
+#include "snow/DualLevelSet.h"
+#include "snow/Error.h"
+#include "snow/Interrupter.h"
+#include "snow/Measure.h"
+#include "snow/Mesh.h"
+#include "snow/Meshing.h"
+#include "snow/ScanConvert.h"
+#include "snow/VdbFile.h"
+
+#include <openvdb/tools/Statistics.h>
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <string>
+#include <vector>
+
+namespace py = pybind11;
+using openvdb::FloatGrid;
+
+namespace {
+
+using Release = py::call_guard<py::gil_scoped_release>;
+
+std::string dtypeName(const py::array& a) { return py::str(a.dtype()).cast<std::string>(); }
+
+void requireShape(const py::array& a, py::ssize_t columns, const std::string& what)
+{
+    if (a.ndim() != 2 || a.shape(1) != columns) {
+        std::string shape = "(";
+        for (py::ssize_t d = 0; d < a.ndim(); ++d) shape += (d ? ", " : "") + std::to_string(a.shape(d));
+        throw snow::InvalidInput(what + " must have shape (N, " + std::to_string(columns) + "), got " +
+                                 shape + (a.ndim() == 1 ? ",)" : ")"));
+    }
+}
+
+std::vector<openvdb::Vec3s> toPoints(const py::object& obj, const std::string& what)
+{
+    const py::array a = py::array::ensure(obj);
+    if (!a) throw snow::InvalidInput(what + " must be an array of shape (N, 3)");
+    requireShape(a, 3, what);
+    const char kind = a.dtype().kind();
+    if (kind != 'f' && kind != 'i' && kind != 'u') {
+        throw snow::InvalidInput(what + " must be a float array, got dtype " + dtypeName(a));
+    }
+    auto values = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
+    auto view = values.unchecked<2>();
+    std::vector<openvdb::Vec3s> points(size_t(view.shape(0)));
+    for (py::ssize_t i = 0; i < view.shape(0); ++i) points[i] = {view(i, 0), view(i, 1), view(i, 2)};
+    return points;
+}
+
+template<typename FaceT, int Corners>
+std::vector<FaceT> toFaces(const py::object& obj, const std::string& what)
+{
+    std::vector<FaceT> faces;
+    if (obj.is_none()) return faces;
+    const py::array a = py::array::ensure(obj);
+    if (!a) throw snow::InvalidInput(what + " must be an integer array");
+    if (a.size() == 0) return faces;
+    requireShape(a, Corners, what);
+    if (a.dtype().kind() != 'i' && a.dtype().kind() != 'u') {
+        throw snow::InvalidInput(what + " must be an integer array, got dtype " + dtypeName(a));
+    }
+    auto values = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
+    auto view = values.unchecked<2>();
+    faces.resize(size_t(view.shape(0)));
+    for (py::ssize_t f = 0; f < view.shape(0); ++f) {
+        for (int c = 0; c < Corners; ++c) {
+            const long long index = view(f, c);
+            if (index < 0 || index > 0xFFFFFFFELL) {
+                throw snow::InvalidInput(what + ": face " + std::to_string(f) + " has index " +
+                                         std::to_string(index) + ", outside the vertex array");
+            }
+            faces[size_t(f)][c] = openvdb::Index32(index);
+        }
+    }
+    return faces;
+}
+
+snow::Mesh makeMesh(const std::string& name, const py::object& vertices, const py::object& triangles,
+                    const py::object& quads)
+{
+    const std::string prefix = "mesh '" + name + "': ";
+    snow::Mesh mesh;
+    mesh.name = name;
+    mesh.points = toPoints(vertices, prefix + "vertices");
+    mesh.triangles = toFaces<openvdb::Vec3I, 3>(triangles, prefix + "triangles");
+    mesh.quads = toFaces<openvdb::Vec4I, 4>(quads, prefix + "quads");
+    snow::validateMesh(mesh);
+    return mesh;
+}
+
+py::tuple meshToNumpy(const snow::TriangleMesh& mesh)
+{
+    py::array_t<float> points({py::ssize_t(mesh.points.size()), py::ssize_t(3)});
+    py::array_t<int> faces({py::ssize_t(mesh.triangles.size()), py::ssize_t(3)});
+    auto p = points.mutable_unchecked<2>();
+    auto f = faces.mutable_unchecked<2>();
+    for (size_t i = 0; i < mesh.points.size(); ++i)
+        for (int c = 0; c < 3; ++c) p(py::ssize_t(i), c) = mesh.points[i][c];
+    for (size_t i = 0; i < mesh.triangles.size(); ++i)
+        for (int c = 0; c < 3; ++c) f(py::ssize_t(i), c) = int(mesh.triangles[i][c]);
+    return py::make_tuple(points, faces);
+}
+
+openvdb::MetaMap toMetaMap(const py::dict& meta)
+{
+    openvdb::MetaMap map;
+    for (auto item : meta) {
+        const std::string key = py::str(item.first);
+        const py::handle value = item.second;
+        if (py::isinstance<py::bool_>(value)) {
+            map.insertMeta(key, openvdb::BoolMetadata(value.cast<bool>()));
+        } else if (py::isinstance<py::int_>(value)) {
+            map.insertMeta(key, openvdb::Int64Metadata(value.cast<int64_t>()));
+        } else if (py::isinstance<py::float_>(value)) {
+            map.insertMeta(key, openvdb::DoubleMetadata(value.cast<double>()));
+        } else if (py::isinstance<py::str>(value)) {
+            map.insertMeta(key, openvdb::StringMetadata(value.cast<std::string>()));
+        } else {
+            throw py::type_error("metadata '" + key + "' must be a bool, int, float or str, got " +
+                                 py::str(value.get_type()).cast<std::string>() +
+                                 "; encode structured values as JSON text");
+        }
+    }
+    return map;
+}
+
+py::dict fromMetaMap(const openvdb::MetaMap& map)
+{
+    py::dict out;
+    for (auto it = map.beginMeta(); it != map.endMeta(); ++it) {
+        const openvdb::Metadata& m = *it->second;
+        const char* key = it->first.c_str();
+        if (auto* b = dynamic_cast<const openvdb::BoolMetadata*>(&m)) out[key] = b->value();
+        else if (auto* i = dynamic_cast<const openvdb::Int64Metadata*>(&m)) out[key] = i->value();
+        else if (auto* i32 = dynamic_cast<const openvdb::Int32Metadata*>(&m)) out[key] = i32->value();
+        else if (auto* d = dynamic_cast<const openvdb::DoubleMetadata*>(&m)) out[key] = d->value();
+        else if (auto* f = dynamic_cast<const openvdb::FloatMetadata*>(&m)) out[key] = f->value();
+        else if (auto* s = dynamic_cast<const openvdb::StringMetadata*>(&m)) out[key] = s->value();
+        else out[key] = m.str();
+    }
+    return out;
+}
+
+py::tuple bounds(const FloatGrid& grid)
+{
+    const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
+    const openvdb::Vec3d lo = grid.indexToWorld(box.min().asVec3d());
+    const openvdb::Vec3d hi = grid.indexToWorld(box.max().asVec3d());
+    return py::make_tuple(py::make_tuple(lo[0], lo[1], lo[2]), py::make_tuple(hi[0], hi[1], hi[2]));
+}
+
+py::array_t<float> sample(const FloatGrid& grid, const py::object& points)
+{
+    const auto pts = toPoints(points, "points");
+    std::vector<openvdb::Vec3d> world(pts.begin(), pts.end());
+    py::array_t<float> values(py::ssize_t(world.size()));
+    float* out = values.mutable_data();
+    {
+        py::gil_scoped_release release;
+        snow::sampleWorld(grid, world.data(), world.size(), out);
+    }
+    return values;
+}
+
+void registerExceptions(py::module_& m)
+{
+    static py::exception<snow::Cancelled> cancelled(m, "Cancelled", PyExc_RuntimeError);
+    py::register_exception_translator([](std::exception_ptr p) {
+        try {
+            if (p) std::rethrow_exception(p);
+        } catch (const snow::Cancelled& e) {
+            cancelled(e.what());
+        } catch (const snow::InvalidInput& e) {
+            PyErr_SetString(PyExc_ValueError, e.what());
+        } catch (const snow::FileError& e) {
+            PyErr_SetString(PyExc_OSError, e.what());
+        } catch (const snow::ResourceLimit& e) {
+            PyErr_SetString(PyExc_RuntimeError, e.what());
+        } catch (const openvdb::Exception& e) {
+            PyErr_SetString(PyExc_RuntimeError, (std::string("OpenVDB: ") + e.what()).c_str());
+        }
+    });
+}
+
+} // namespace
+
+PYBIND11_MODULE(_core, m)
+{
+    m.doc() = "Snow Buildup native engine: level sets, wind and snow buildup on OpenVDB.";
+    m.attr("__version__") = snow::projectVersion();
+    snow::initializeOpenVdb();
+    registerExceptions(m);
+
+    py::class_<snow::Interrupter>(m, "Interrupter")
+        .def(py::init<>())
+        .def("cancel", &snow::Interrupter::cancel)
+        .def("reset", &snow::Interrupter::reset)
+        .def_property_readonly("canceled", &snow::Interrupter::canceled)
+        .def_property_readonly("percent", &snow::Interrupter::percent);
+
+    py::enum_<snow::OpenMeshPolicy>(m, "OpenMeshPolicy")
+        .value("CLOSE_SHELL", snow::OpenMeshPolicy::CloseShell)
+        .value("REFUSE", snow::OpenMeshPolicy::Refuse);
+
+    py::class_<snow::Mesh>(m, "Mesh")
+        .def(py::init(&makeMesh), py::arg("name"), py::arg("vertices"), py::arg("triangles") = py::none(),
+             py::arg("quads") = py::none())
+        .def_readonly("name", &snow::Mesh::name)
+        .def_property_readonly("vertex_count", [](const snow::Mesh& s) { return s.points.size(); })
+        .def_property_readonly("triangle_count", [](const snow::Mesh& s) { return s.triangles.size(); })
+        .def_property_readonly("quad_count", [](const snow::Mesh& s) { return s.quads.size(); })
+        .def_property_readonly("area", &snow::surfaceArea)
+        .def("topology", [](const snow::Mesh& s) {
+            const auto t = snow::analyzeTopology(s);
+            py::dict d;
+            d["edges"] = t.edges;
+            d["boundary_edges"] = t.boundaryEdges;
+            d["non_manifold_edges"] = t.nonManifoldEdges;
+            d["closed"] = t.closed();
+            return d;
+        })
+        .def("__repr__", [](const snow::Mesh& s) {
+            return "<snowbuild.Mesh '" + s.name + "' " + std::to_string(s.points.size()) + " vertices>";
+        });
+
+    py::class_<FloatGrid, FloatGrid::Ptr>(m, "LevelSet")
+        .def_property("name", &FloatGrid::getName, &FloatGrid::setName)
+        .def_property_readonly("voxel_size", [](const FloatGrid& g) { return g.voxelSize()[0]; })
+        .def_property_readonly("half_width", [](const FloatGrid& g) {
+            return double(g.background()) / g.voxelSize()[0];
+        })
+        .def_property_readonly("active_voxel_count", [](const FloatGrid& g) {
+            return g.tree().activeVoxelCount();
+        })
+        .def_property_readonly("memory_bytes", [](const FloatGrid& g) { return g.memUsage(); })
+        .def_property_readonly("is_empty", [](const FloatGrid& g) { return g.tree().activeVoxelCount() == 0; })
+        .def("bounds", &bounds, "World-space (min, max) corners of the active voxels' centres.")
+        .def("sample", &sample, py::arg("points"), "Trilinear phi at world points (N, 3).")
+        .def("volume", &snow::levelSetVolume, Release())
+        .def("area", &snow::levelSetArea, Release())
+        .def("min_value", [](const FloatGrid& g) { return openvdb::tools::minMax(g.tree()).min(); },
+             Release())
+        .def("to_mesh", [](const FloatGrid& g, double iso, double adaptivity) {
+            snow::TriangleMesh mesh;
+            {
+                py::gil_scoped_release release;
+                mesh = snow::meshLevelSet(g, iso, adaptivity);
+            }
+            return meshToNumpy(mesh);
+        }, py::arg("isovalue") = 0.0, py::arg("adaptivity") = 0.0)
+        .def("copy", [](const FloatGrid& g) { return g.deepCopy(); }, Release())
+        .def("__repr__", [](const FloatGrid& g) {
+            return "<snowbuild.LevelSet '" + g.getName() + "' voxel " + std::to_string(g.voxelSize()[0]) +
+                   " m, " + std::to_string(g.tree().activeVoxelCount()) + " active voxels>";
+        });
+
+    m.def("estimate_scan_bytes", [](const std::vector<snow::Mesh>& meshes, double voxelSize, double halfWidth) {
+        snow::ScanOptions o;
+        o.voxelSize = voxelSize;
+        o.halfWidthVoxels = halfWidth;
+        return snow::estimateScanBytes(meshes, o);
+    }, py::arg("meshes"), py::arg("voxel_size"), py::arg("half_width") = 3.0);
+
+    m.def("scan_convert", [](const std::vector<snow::Mesh>& meshes, double voxelSize, double halfWidth,
+                             snow::OpenMeshPolicy policy, double shellOffset, double budget,
+                             snow::Interrupter* interrupter) {
+        snow::ScanOptions o;
+        o.voxelSize = voxelSize;
+        o.halfWidthVoxels = halfWidth;
+        o.openMeshes = policy;
+        o.shellOffsetVoxels = shellOffset;
+        if (!(budget > 0.0)) throw snow::InvalidInput("memory budget must be a positive number of bytes");
+        o.memoryBudgetBytes = budget >= 1.8e19 ? ~std::size_t(0) : std::size_t(budget);
+        return snow::scanConvert(meshes, o, interrupter);
+    }, py::arg("meshes"), py::arg("voxel_size"), py::arg("half_width") = 3.0,
+       py::arg("open_meshes") = snow::OpenMeshPolicy::CloseShell, py::arg("shell_offset") = 1.0,
+       py::arg("memory_budget") = double(std::size_t(8) << 30), py::arg("interrupter") = nullptr, Release());
+
+    py::class_<snow::DualLevelSet>(m, "DualLevelSet")
+        .def(py::init<FloatGrid::Ptr>(), py::arg("solid"))
+        .def(py::init<FloatGrid::Ptr, FloatGrid::Ptr>(), py::arg("solid"), py::arg("surface"))
+        .def_property_readonly("solid", &snow::DualLevelSet::solid)
+        .def_property_readonly("surface", &snow::DualLevelSet::surface)
+        .def("snow_layer", &snow::DualLevelSet::snowLayer, Release());
+
+    m.def("write_vdb", [](const std::string& path, const std::vector<FloatGrid::Ptr>& grids,
+                          const py::dict& metadata) {
+        const openvdb::MetaMap meta = toMetaMap(metadata);
+        openvdb::GridPtrVec vec(grids.begin(), grids.end());
+        py::gil_scoped_release release;
+        snow::writeVdbAtomic(path, vec, meta);
+    }, py::arg("path"), py::arg("grids"), py::arg("metadata") = py::dict());
+
+    m.def("read_vdb", [](const std::string& path) {
+        snow::VdbContents contents;
+        {
+            py::gil_scoped_release release;
+            contents = snow::readVdb(path);
+        }
+        py::dict grids;
+        for (const auto& base : contents.grids) {
+            if (auto grid = openvdb::gridPtrCast<FloatGrid>(base)) grids[base->getName().c_str()] = grid;
+        }
+        return py::make_tuple(grids, fromMetaMap(*contents.meta));
+    }, py::arg("path"));
+}

@@ -1,0 +1,114 @@
+#include "TestMeshes.h"
+
+#include "snow/DualLevelSet.h"
+#include "snow/Error.h"
+#include "snow/Measure.h"
+#include "snow/ScanConvert.h"
+#include "snow/VdbFile.h"
+
+#include <openvdb/tools/Statistics.h>
+
+#include <gtest/gtest.h>
+
+using namespace snow;
+
+namespace {
+
+float at(const openvdb::FloatGrid& g, const openvdb::Vec3d& p)
+{
+    float v;
+    sampleWorld(g, &p, 1, &v);
+    return v;
+}
+
+ScanOptions options(double voxel)
+{
+    ScanOptions o;
+    o.voxelSize = voxel;
+    return o;
+}
+
+} // namespace
+
+TEST(ScanConvert, SphereSignsDistancesAndVolume)
+{
+    initializeOpenVdb();
+    const auto grid = scanConvert({test::sphere(1.0, {0, 0, 0}, 96, 192)}, options(0.02));
+    EXPECT_EQ(grid->getGridClass(), openvdb::GRID_LEVEL_SET);
+    EXPECT_EQ(grid->getName(), "solid");
+    EXPECT_LT(at(*grid, {0.97, 0, 0}), 0.0f);
+    EXPECT_GT(at(*grid, {1.03, 0, 0}), 0.0f);
+    EXPECT_NEAR(at(*grid, {0, 0, 1.03}), 0.03, 0.004);
+    EXPECT_NEAR(levelSetVolume(*grid), 4.0 / 3.0 * M_PI, 0.01 * 4.0 / 3.0 * M_PI);
+}
+
+TEST(ScanConvert, OpenBoxIsWrappedInAShellWithCorrectSigns)
+{
+    initializeOpenVdb();
+    auto o = options(0.05);
+    const auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1}, true)}, o);
+    // The inside of an open box is outside the shell: the centre must read positive.
+    EXPECT_GT(at(*grid, {0.5, 0.5, 0.5}), 0.0f);
+    // On a wall the shell is 2 * offset thick: inside the wall, negative.
+    EXPECT_LT(at(*grid, {0.0, 0.5, 0.5}), 0.0f);
+    EXPECT_NEAR(at(*grid, {-0.2, 0.5, 0.5}), 0.2 - o.voxelSize * o.shellOffsetVoxels, 0.02);
+}
+
+TEST(ScanConvert, OpenMeshRefusedWhenAsked)
+{
+    auto o = options(0.05);
+    o.openMeshes = OpenMeshPolicy::Refuse;
+    try {
+        scanConvert({test::box({0, 0, 0}, {1, 1, 1}, true)}, o);
+        FAIL() << "open mesh accepted";
+    } catch (const InvalidInput& e) {
+        EXPECT_NE(std::string(e.what()).find("'open_box' is not closed"), std::string::npos) << e.what();
+    }
+}
+
+TEST(ScanConvert, OverlappingObjectsUnion)
+{
+    initializeOpenVdb();
+    const auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1}), test::box({0.5, 0, 0}, {1.5, 1, 1})},
+                                  options(0.05));
+    EXPECT_NEAR(levelSetVolume(*grid), 1.5, 0.015);
+    EXPECT_LT(at(*grid, {0.75, 0.5, 0.5}), 0.0f);
+}
+
+TEST(ScanConvert, MemoryBudgetNamesEstimateAndLimit)
+{
+    auto o = options(0.0005);
+    o.memoryBudgetBytes = std::size_t(1) << 30;
+    try {
+        scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+        FAIL() << "budget not enforced";
+    } catch (const ResourceLimit& e) {
+        const std::string what = e.what();
+        EXPECT_NE(what.find("GiB"), std::string::npos);
+        EXPECT_NE(what.find("1.00 GiB"), std::string::npos) << what;
+    }
+}
+
+TEST(ScanConvert, BadVoxelSize)
+{
+    EXPECT_THROW(scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, options(0.0)), InvalidInput);
+    EXPECT_THROW(scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, options(-1.0)), InvalidInput);
+    EXPECT_THROW(scanConvert({}, options(0.1)), InvalidInput);
+}
+
+TEST(ScanConvert, CancelStops)
+{
+    Interrupter interrupter;
+    interrupter.cancel();
+    EXPECT_THROW(scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, options(0.05), &interrupter), Cancelled);
+}
+
+TEST(DualLevelSet, SnowLayerStartsEmpty)
+{
+    initializeOpenVdb();
+    DualLevelSet dual(scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, options(0.05)));
+    EXPECT_EQ(dual.surface()->getName(), "surface");
+    EXPECT_NE(dual.surface().get(), dual.solid().get());
+    const auto snow = dual.snowLayer();
+    EXPECT_GE(openvdb::tools::minMax(snow->tree()).min(), 0.0f);  // nothing inside: no snow yet
+}

@@ -5,6 +5,7 @@
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/LevelSetRebuild.h>
 #include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Statistics.h>
 
 #include <algorithm>
 #include <cmath>
@@ -96,7 +97,8 @@ openvdb::FloatGrid::Ptr convertOne(const Mesh& mesh, const openvdb::math::Transf
         grid = openMeshToShell(mesh, xform, o, interrupter);
     }
     throwIfCanceled(&interrupter);
-    if (!grid || grid->tree().activeVoxelCount() == 0) {
+    // No voxel inside: the mesh is degenerate or too thin to be seen at this voxel size.
+    if (!grid || grid->tree().activeVoxelCount() == 0 || openvdb::tools::minMax(grid->tree()).min() >= 0.0f) {
         throw InvalidInput("mesh '" + mesh.name + "' produced an empty level set: it is degenerate or "
             "much thinner than a voxel; use a smaller voxel size or give it volume");
     }

@@ -6,6 +6,9 @@ import numpy as np
 
 from . import native
 
+# Set on the objects scene_import makes, so that converting them again is never mistaken for scene geometry.
+GENERATED_KEY = "snow_buildup_generated"
+
 
 class Export(NamedTuple):
     meshes: list  # of snowbuild.Mesh
@@ -21,6 +24,9 @@ def export_objects(objects, depsgraph):
     for ob in objects:
         if ob.type != "MESH":
             warnings.append(f"skipped '{ob.name}': it is a {ob.type.lower()} object, not a mesh")
+            continue
+        if ob.get(GENERATED_KEY):
+            warnings.append(f"skipped '{ob.name}': Snow Buildup made it from a level set")
             continue
         meshes.append(world_mesh(ob, depsgraph))
     if not meshes:

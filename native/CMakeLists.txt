@@ -5,6 +5,10 @@ find_package(TBB REQUIRED)
 
 # ---- the engine: C++ only, no Python headers ------------------------------------------------------
 add_library(snowengine STATIC
+  engine/src/AngleOfRepose.cc
+  engine/src/Buildup.cc
+  engine/src/Deposit.cc
+  engine/src/PackageTracer.cc
   engine/src/DualLevelSet.cc
   engine/src/Interrupter.cc
   engine/src/Measure.cc

@@ -1,5 +1,7 @@
 // The thin pybind11 layer over the engine: numpy in and out with shape and dtype checks, the GIL
 // released around every long call, engine exceptions mapped onto Python ones. No logic lives here.
+#include "snow/AngleOfRepose.h"
+#include "snow/Buildup.h"
 #include "snow/DualLevelSet.h"
 #include "snow/Error.h"
 #include "snow/Interrupter.h"
@@ -7,6 +9,7 @@
 #include "snow/Mesh.h"
 #include "snow/Meshing.h"
 #include "snow/ScanConvert.h"
+#include "snow/ShapeFunction.h"
 #include "snow/VdbFile.h"
 
 #include <openvdb/tools/Statistics.h>
@@ -168,6 +171,46 @@ py::array_t<float> sample(const FloatGrid& grid, const py::object& points)
     return values;
 }
 
+py::dict statsToDict(const snow::FrameStats& s)
+{
+    py::dict d;
+    d["frame"] = s.frame;
+    d["emitted"] = s.emitted;
+    d["deposits"] = s.deposits;
+    d["reemitted"] = s.reemitted;
+    d["slid"] = s.slid;
+    d["skipped"] = s.skipped;
+    d["lost"] = s.lost;
+    d["remainders"] = s.remainders;
+    d["batches"] = s.batches;
+    d["reinit_voxels"] = s.reinitVoxels;
+    d["volume_emitted"] = s.volumeEmitted;
+    d["volume_added"] = s.volumeAdded;
+    d["volume_lost"] = s.volumeLost;
+    d["volume_discarded"] = s.volumeDiscarded;
+    d["time_emit"] = s.timeEmit;
+    d["time_trace"] = s.timeTrace;
+    d["time_deposit"] = s.timeDeposit;
+    d["time_reinit"] = s.timeReinit;
+    d["time_total"] = s.timeTotal;
+    return d;
+}
+
+py::dict settingsToDict(const snow::BuildupSettings& s)
+{
+    py::dict d;
+    d["temperature"] = s.temperature;
+    d["radius"] = s.radius;
+    d["alpha"] = s.alpha;
+    d["snowfall"] = s.snowfall;
+    d["terminal_speed"] = s.terminalSpeed;
+    d["buffer_size"] = s.bufferSize;
+    d["seed"] = s.seed;
+    d["min_package_volume"] = s.minPackageVolume;
+    d["max_steps"] = s.maxSteps;
+    return d;
+}
+
 void registerExceptions(py::module_& m)
 {
     static py::exception<snow::Cancelled> cancelled(m, "Cancelled", PyExc_RuntimeError);
@@ -309,4 +352,56 @@ PYBIND11_MODULE(_core, m)
         }
         return py::make_tuple(grids, fromMetaMap(*contents.meta));
     }, py::arg("path"));
+    m.def("angle_of_repose", &snow::angleOfRepose, py::arg("temperature"));
+    m.def("shape_height", &snow::ShapeFunction::stableHeight, py::arg("radius"), py::arg("theta"),
+          py::arg("theta_aor"));
+    m.def("shape_volume", [](double r, double h, double alpha) {
+        return snow::ShapeFunction{r, h, alpha}.volume();
+    }, py::arg("radius"), py::arg("height"), py::arg("alpha") = 0.8);
+    m.def("shape_profile", [](const py::array_t<double, py::array::forcecast>& d, double r, double h,
+                              double alpha) {
+        const snow::ShapeFunction f{r, h, alpha};
+        return py::array_t<double>(py::vectorize([&f](double x) { return f(x); })(d));
+    }, py::arg("d"), py::arg("radius"), py::arg("height"), py::arg("alpha") = 0.8);
+    m.def("required_half_width", &snow::Simulation::requiredHalfWidth, py::arg("radius"),
+          py::arg("voxel_size"));
+    m.def("set_thread_count", &snow::setThreadCount, py::arg("n"));
+
+    py::class_<snow::BuildupSettings>(m, "BuildupSettings")
+        .def(py::init<>())
+        .def_readwrite("temperature", &snow::BuildupSettings::temperature)
+        .def_readwrite("radius", &snow::BuildupSettings::radius)
+        .def_readwrite("alpha", &snow::BuildupSettings::alpha)
+        .def_readwrite("snowfall", &snow::BuildupSettings::snowfall)
+        .def_readwrite("terminal_speed", &snow::BuildupSettings::terminalSpeed)
+        .def_readwrite("buffer_size", &snow::BuildupSettings::bufferSize)
+        .def_readwrite("seed", &snow::BuildupSettings::seed)
+        .def_readwrite("min_package_volume", &snow::BuildupSettings::minPackageVolume)
+        .def_readwrite("max_steps", &snow::BuildupSettings::maxSteps)
+        .def("validate", &snow::validateSettings)
+        .def("to_dict", &settingsToDict);
+
+    py::class_<snow::Simulation>(m, "Simulation")
+        .def(py::init<FloatGrid::Ptr, const snow::BuildupSettings&>(), py::arg("solid"), py::arg("settings"))
+        .def_static("restore", [](FloatGrid::Ptr solid, FloatGrid::Ptr surface, const snow::BuildupSettings& s,
+                                  int frame, double carry) {
+            return snow::Simulation(std::move(solid), std::move(surface), s, frame, carry);
+        }, py::arg("solid"), py::arg("surface"), py::arg("settings"), py::arg("frame"),
+           py::arg("emission_carry"))
+        .def_property_readonly("frame", &snow::Simulation::frame)
+        .def_property_readonly("emission_carry", &snow::Simulation::emissionCarry)
+        .def_property_readonly("settings", &snow::Simulation::settings)
+        .def_property_readonly("solid", &snow::Simulation::solid)
+        .def_property_readonly("surface", &snow::Simulation::surface)
+        .def("snow_layer", [](const snow::Simulation& sim) {
+            return snow::DualLevelSet(sim.solid(), sim.surface()).snowLayer();
+        }, Release())
+        .def("run_frame", [](snow::Simulation& sim, snow::Interrupter* interrupter) {
+            snow::FrameStats stats;
+            {
+                py::gil_scoped_release release;
+                stats = sim.runFrame(interrupter);
+            }
+            return statsToDict(stats);
+        }, py::arg("interrupter") = nullptr);
 }

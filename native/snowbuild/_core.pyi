@@ -91,3 +91,55 @@ def scan_convert(
 ) -> LevelSet: ...
 def write_vdb(path: str, grids: list[LevelSet], metadata: dict[str, bool | int | float | str] = ...) -> None: ...
 def read_vdb(path: str) -> tuple[dict[str, LevelSet], dict[str, bool | int | float | str]]: ...
+
+# ---- snow buildup (native/engine/include/snow/Buildup*.h) ------------------------------------------
+
+def angle_of_repose(temperature: float) -> float:
+    """theta_AOR in degrees for a temperature in degrees C on [-35, 0]; ValueError outside."""
+
+def shape_volume(radius: float, height: float, alpha: float = 0.8) -> float:
+    """V_s = pi h r^2 C_alpha, the volume under the shape function F_s."""
+
+def shape_height(radius: float, theta: float, theta_aor: float) -> float:
+    """h_AOR = r tan(theta - theta_AOR) clamped to [0, r]; angles in degrees."""
+
+def shape_profile(d: npt.ArrayLike, radius: float, height: float, alpha: float = 0.8) -> npt.NDArray[np.float64]:
+    """F_s(d): P(d) on [0, alpha r), L(d) on [alpha r, r], 0 beyond."""
+
+class BuildupSettings:
+    """Every setting of a buildup run; metres, seconds, degrees C; Z up, gravity -Z."""
+    temperature: float  # degrees C on [-35, 0]
+    radius: float  # package radius r (m)
+    alpha: float  # shape smoothing in (0, 1]
+    snowfall: float  # depth of snow per frame over the emitter patch (m)
+    terminal_speed: float  # fall speed of a snowflake in still air (m/s)
+    buffer_size: int  # deposits per batch before a (masked) re-initialization
+    seed: int
+    min_package_volume: float  # remainders below this are not traced (m^3); 0 = one voxel
+    max_steps: int  # steps a package may take before it counts as lost
+    def __init__(self) -> None: ...
+    def to_dict(self) -> dict[str, float | int]: ...
+
+class Simulation:
+    """The dual level set plus the buildup state between frames; one run_frame() call runs one frame."""
+    def __init__(self, solid: LevelSet, settings: BuildupSettings) -> None: ...
+    @staticmethod
+    def restore(solid: LevelSet, surface: LevelSet, settings: BuildupSettings, frame: int,
+                emission_carry: float) -> "Simulation": ...
+    @property
+    def frame(self) -> int: ...  # frames completed so far
+    @property
+    def emission_carry(self) -> float: ...  # fractional package carried to the next frame
+    @property
+    def settings(self) -> BuildupSettings: ...
+    @property
+    def solid(self) -> LevelSet: ...
+    @property
+    def surface(self) -> LevelSet: ...  # a snapshot copy of phi_D
+    def snow_layer(self) -> LevelSet: ...
+    def run_frame(self, interrupter: Optional[Interrupter] = None) -> dict[str, float | int]:
+        """Emit, trace, deposit and re-initialize one frame; returns its statistics. GIL released.
+        Raises Cancelled (state unchanged: the last complete frame stays intact)."""
+
+def set_thread_count(n: int) -> None:
+    """Limit TBB to n threads for the following calls (0 = all cores)."""

@@ -1,0 +1,93 @@
+// Snow buildup on the dual level set (paper sections 4.2-4.5): packages fall from a patch above the
+// scene, slide on phi_D, and deposit stable shapes by local level-set unions; one call runs one frame.
+#pragma once
+
+#include "snow/Interrupter.h"
+
+#include <openvdb/openvdb.h>
+
+#include <cstdint>
+#include <memory>
+
+namespace snow {
+
+/// Every setting of a run. Metres, seconds, degrees C; Z is up and gravity is -Z.
+struct BuildupSettings
+{
+    double temperature = -5.0;     ///< degrees C on [-35, 0]; sets the angle of repose
+    double radius = 0.05;          ///< radius r of emitted packages (m)
+    double alpha = 0.8;            ///< shape smoothing in (0, 1]
+    double snowfall = 0.01;        ///< depth of snow per frame over the emitter patch (m)
+    double terminalSpeed = 1.0;    ///< snowflake fall speed in still air (m/s), 0.3-3
+    int bufferSize = 128;          ///< deposits applied between two (masked) re-initializations
+    std::uint64_t seed = 0;        ///< same seed, same snow, on any number of threads
+    double minPackageVolume = 0.0; ///< remainders at or below this are not traced (m^3); 0 = one voxel
+    int maxSteps = 20000;          ///< steps a package may take before it counts as lost
+};
+
+/// Throws InvalidInput naming the bad setting and its valid range.
+void validateSettings(const BuildupSettings& settings);
+
+/// What one frame did. Volumes in m^3, times in seconds.
+struct FrameStats
+{
+    int frame = 0;
+    std::int64_t emitted = 0;      ///< packages emitted from the patch
+    std::int64_t deposits = 0;     ///< shape raises applied
+    std::int64_t reemitted = 0;    ///< slide packages nudged off a downward-facing surface
+    std::int64_t slid = 0;         ///< packages that slid at least one step
+    std::int64_t skipped = 0;      ///< stable points where the deposit test failed (section 4.4)
+    std::int64_t lost = 0;         ///< packages that left the domain or ran out of steps
+    std::int64_t remainders = 0;   ///< smaller slide packages made from deposit remainders
+    double volumeEmitted = 0.0;
+    double volumeAdded = 0.0;      ///< sum of the volumes each raise really added, measured on phi_D
+    double volumeLost = 0.0;       ///< carried out of the domain
+    double volumeDiscarded = 0.0;  ///< remainders at or below the minimum package volume
+    double timeEmit = 0.0, timeTrace = 0.0, timeDeposit = 0.0, timeReinit = 0.0, timeTotal = 0.0;
+    std::int64_t batches = 0;
+    std::int64_t reinitVoxels = 0; ///< voxels in the re-initialization masks, summed over batches
+};
+
+/// The buildup state between frames: phi_S, phi_D, the frame counter and the fractional package
+/// carried between frames. runFrame() works on a copy of phi_D, so a cancel leaves the last complete
+/// frame intact, and a Simulation restored from a frame's grids continues exactly as the original.
+class Simulation
+{
+public:
+    /// Start without snow. @a solid must be a level set whose half width covers the package radius
+    /// (at least r / dx + 2 voxels) so that the collision test |phi_D| <= r reads real distances.
+    Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& settings);
+
+    /// Continue from a saved state (see frame(), emissionCarry()).
+    Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr surface,
+               const BuildupSettings& settings, int frame, double emissionCarry);
+
+    /// Emit this frame's snowfall, trace every package until it deposits or is lost, apply deposits
+    /// in batches of bufferSize with a masked re-initialization after each, and return the stats.
+    /// Throws Cancelled (state unchanged) when @a interrupter is canceled.
+    FrameStats runFrame(Interrupter* interrupter = nullptr);
+
+    const BuildupSettings& settings() const { return mSettings; }
+    int frame() const { return mFrame; }
+    double emissionCarry() const { return mCarry; }
+    const openvdb::FloatGrid::Ptr& solid() const { return mSolid; }
+    /// phi_D after the last complete frame; never modified afterwards (each frame makes a new grid).
+    const openvdb::FloatGrid::Ptr& surface() const { return mSurface; }
+
+    /// Half width in voxels that scanConvert() needs for @a radius at @a voxelSize.
+    static double requiredHalfWidth(double radius, double voxelSize);
+
+private:
+    void checkGrids() const;
+
+    openvdb::FloatGrid::Ptr mSolid;
+    openvdb::FloatGrid::Ptr mSurface;
+    BuildupSettings mSettings;
+    int mFrame = 0;
+    double mCarry = 0.0;
+};
+
+/// Limit TBB's worker threads for all following engine calls; 0 restores the default (all cores).
+void setThreadCount(int threads);
+
+} // namespace snow

@@ -1,0 +1,273 @@
+#include "snow/Buildup.h"
+
+#include "Deposit.h"
+#include "PackageTracer.h"
+
+#include "snow/AngleOfRepose.h"
+#include "snow/Error.h"
+#include "snow/ShapeFunction.h"
+
+#include <openvdb/tools/Prune.h>
+
+#include <tbb/blocked_range.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace snow {
+
+namespace {
+
+using openvdb::Vec3d;
+using namespace _internal;
+
+class Stopwatch
+{
+public:
+    double lap()
+    {
+        const auto now = std::chrono::steady_clock::now();
+        const double s = std::chrono::duration<double>(now - mStart).count();
+        mStart = now;
+        return s;
+    }
+
+private:
+    std::chrono::steady_clock::time_point mStart = std::chrono::steady_clock::now();
+};
+
+void requireRange(const char* name, double value, double lo, double hi, const char* unit)
+{
+    if (!std::isfinite(value) || value < lo || value > hi) {
+        throw InvalidInput(std::string(name) + " = " + std::to_string(value) + " is out of range; use " +
+                           std::to_string(lo) + " to " + std::to_string(hi) + " " + unit);
+    }
+}
+
+/// World-space box of a grid's active voxel centres.
+openvdb::BBoxd activeWorldBox(const openvdb::FloatGrid& grid)
+{
+    const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
+    return openvdb::BBoxd(grid.indexToWorld(box.min()), grid.indexToWorld(box.max()));
+}
+
+/// The package volume the settings emit.
+double packageVolume(const BuildupSettings& s) { return 4.0 / 3.0 * M_PI * std::pow(s.radius, 3); }
+
+struct FrameRun
+{
+    openvdb::FloatGrid& surface;
+    const BuildupSettings& settings;
+    TraceContext context;
+    double minVolume;
+    FrameStats stats;
+    std::deque<Package> queue;
+};
+
+std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceContext& context,
+                                     Interrupter* interrupter)
+{
+    std::vector<TraceOutcome> outcomes(batch.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, batch.size(), 1),
+        [&](const tbb::blocked_range<std::size_t>& range) {
+            SurfaceProbe probe(*context.surface);
+            for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                if (interrupter && interrupter->canceled()) return;
+                outcomes[i] = tracePackage(batch[i], context, probe);
+            }
+        });
+    throwIfCanceled(interrupter);
+    return outcomes;
+}
+
+/// Apply a batch's outcomes in package order (deterministic), queueing remainders.
+void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vector<TraceOutcome>& outcomes,
+                openvdb::MaskGrid& changed)
+{
+    for (std::size_t i = 0; i < batch.size(); ++i) {
+        const Package& p = batch[i];
+        const TraceOutcome& o = outcomes[i];
+        run.stats.reemitted += o.reemitted;
+        run.stats.skipped += o.skipped;
+        run.stats.slid += o.slid ? 1 : 0;
+        if (o.end != TraceOutcome::End::Deposit) {
+            ++run.stats.lost;
+            run.stats.volumeLost += p.volume;
+            continue;
+        }
+        ShapeFunction shape;
+        shape.r = p.radius();
+        shape.alpha = run.settings.alpha;
+        shape.h = ShapeFunction::stableHeight(shape.r, o.site.angle, run.context.angleOfRepose);
+        const double added = std::min(applyDeposit(run.surface, changed, o.site, shape), p.volume);
+        ++run.stats.deposits;
+        run.stats.volumeAdded += added;
+        const double remainder = p.volume - added;
+        if (remainder <= run.minVolume) {
+            run.stats.volumeDiscarded += remainder;
+            continue;
+        }
+        Package next;
+        next.position = o.site.lowest;
+        next.volume = remainder;
+        next.kind = PackageKind::Slide;
+        next.id = mixSeed(p.id, std::uint64_t(p.steps));
+        next.steps = p.steps;
+        run.queue.push_back(next);
+        ++run.stats.remainders;
+    }
+}
+
+} // namespace
+
+void validateSettings(const BuildupSettings& s)
+{
+    angleOfRepose(s.temperature);  // throws with the valid range
+    requireRange("radius", s.radius, 1e-4, 100.0, "m");
+    requireRange("alpha", s.alpha, 1e-3, 1.0, "(shape smoothing, 0 < alpha <= 1)");
+    requireRange("snowfall", s.snowfall, 0.0, 100.0, "m of snow per frame");
+    requireRange("terminal speed", s.terminalSpeed, 0.05, 10.0, "m/s");
+    requireRange("buffer size", s.bufferSize, 1, 1 << 20, "deposits");
+    requireRange("minimum package volume", s.minPackageVolume, 0.0, 1e6, "m^3");
+    requireRange("max steps", s.maxSteps, 10, 1e9, "steps");
+}
+
+double Simulation::requiredHalfWidth(double radius, double voxelSize)
+{
+    return std::max(3.0, std::ceil(radius / voxelSize) + 2.0);
+}
+
+Simulation::Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& settings)
+    : mSolid(std::move(solid)), mSettings(settings)
+{
+    if (!mSolid) throw InvalidInput("the simulation needs a solid level set");
+    mSurface = mSolid->deepCopy();
+    mSurface->setName("surface");
+    checkGrids();
+}
+
+Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr surface,
+                       const BuildupSettings& settings, int frame, double carry)
+    : mSolid(std::move(solid)), mSurface(std::move(surface)), mSettings(settings), mFrame(frame), mCarry(carry)
+{
+    if (!mSolid || !mSurface) throw InvalidInput("restoring a simulation needs both a solid and a surface grid");
+    if (frame < 0) throw InvalidInput("the frame to restore must be >= 0");
+    if (!std::isfinite(carry) || carry < 0.0 || carry >= 1.0) {
+        throw InvalidInput("emission carry must lie in [0, 1), got " + std::to_string(carry));
+    }
+    checkGrids();
+}
+
+void Simulation::checkGrids() const
+{
+    validateSettings(mSettings);
+    for (const auto* g : {mSolid.get(), mSurface.get()}) {
+        if (g->getGridClass() != openvdb::GRID_LEVEL_SET || !g->hasUniformVoxels()) {
+            throw InvalidInput("grid '" + g->getName() + "' is not a level set with cubic voxels");
+        }
+    }
+    if (mSolid->transform() != mSurface->transform()) {
+        throw InvalidInput("solid and surface grids have different transforms");
+    }
+    if (mSolid->activeVoxelCount() == 0) throw InvalidInput("the solid level set is empty");
+    const double dx = mSolid->voxelSize()[0];
+    const double have = mSolid->background() / dx;
+    const double need = requiredHalfWidth(mSettings.radius, dx);
+    if (have + 1e-6 < need) {
+        throw InvalidInput("the level set's narrow band is " + std::to_string(int(std::round(have))) +
+            " voxels but packages of radius " + std::to_string(mSettings.radius) + " m need " +
+            std::to_string(int(need)) + " for the collision test |phi| <= r; scan-convert with half_width=" +
+            std::to_string(int(need)));
+    }
+}
+
+FrameStats Simulation::runFrame(Interrupter* interrupter)
+{
+    Stopwatch total, stage;
+    throwIfCanceled(interrupter, 0);
+    openvdb::FloatGrid::Ptr work = mSurface->deepCopy();  // a cancel leaves mSurface untouched
+
+    const double dx = work->voxelSize()[0];
+    FrameRun run{*work, mSettings, {}, mSettings.minPackageVolume > 0 ? mSettings.minPackageVolume : dx * dx * dx,
+                 {}, {}};
+    run.stats.frame = mFrame + 1;
+    run.context.surface = work.get();
+    run.context.settings = &mSettings;
+    run.context.angleOfRepose = angleOfRepose(mSettings.temperature);
+    run.context.voxelSize = dx;
+
+    // The patch covers the scene's footprint and sits just above the current snow surface.
+    const openvdb::BBoxd solidBox = activeWorldBox(*mSolid);
+    const openvdb::BBoxd surfaceBox = activeWorldBox(*work);
+    const double margin = 2.0 * mSettings.radius;
+    run.context.domain.lo = Vec3d(solidBox.min().x() - margin, solidBox.min().y() - margin, solidBox.min().z());
+    run.context.domain.hi = Vec3d(solidBox.max().x() + margin, solidBox.max().y() + margin, 0.0);
+    const double patchZ = surfaceBox.max().z() + dx;
+    const double patchX = solidBox.max().x() - solidBox.min().x();
+    const double patchY = solidBox.max().y() - solidBox.min().y();
+
+    const double vPackage = packageVolume(mSettings);
+    const double wanted = mSettings.snowfall * patchX * patchY / vPackage + mCarry;
+    const std::int64_t count = std::int64_t(std::floor(wanted));
+    const double carry = wanted - double(count);
+    Random random(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)));
+    for (std::int64_t i = 0; i < count; ++i) {
+        Package p;
+        p.position = Vec3d(solidBox.min().x() + random.uniform() * patchX,
+                           solidBox.min().y() + random.uniform() * patchY, patchZ);
+        p.volume = vPackage;
+        p.id = mixSeed(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)), std::uint64_t(i));
+        run.queue.push_back(p);
+    }
+    run.stats.emitted = count;
+    run.stats.volumeEmitted = double(count) * vPackage;
+    run.stats.timeEmit = stage.lap();
+
+    std::vector<Package> batch;
+    while (!run.queue.empty()) {
+        const std::size_t n = std::min<std::size_t>(run.queue.size(), std::size_t(mSettings.bufferSize));
+        batch.assign(run.queue.begin(), run.queue.begin() + std::ptrdiff_t(n));
+        run.queue.erase(run.queue.begin(), run.queue.begin() + std::ptrdiff_t(n));
+        const std::vector<TraceOutcome> outcomes = traceBatch(batch, run.context, interrupter);
+        run.stats.timeTrace += stage.lap();
+
+        openvdb::MaskGrid changed(false);
+        changed.setTransform(work->transform().copy());
+        applyBatch(run, batch, outcomes, changed);
+        run.stats.timeDeposit += stage.lap();
+
+        run.stats.reinitVoxels += std::int64_t(reinitializeChanged(*work, changed));
+        run.stats.timeReinit += stage.lap();
+        ++run.stats.batches;
+        throwIfCanceled(interrupter);
+    }
+    openvdb::tools::pruneLevelSet(work->tree());
+    run.stats.timeReinit += stage.lap();
+
+    mSurface = work;
+    mFrame += 1;
+    mCarry = carry;
+    run.stats.timeTotal = total.lap();
+    return run.stats;
+}
+
+void setThreadCount(int threads)
+{
+    static std::mutex mutex;
+    static std::unique_ptr<tbb::global_control> control;
+    std::lock_guard<std::mutex> lock(mutex);
+    control.reset();
+    if (threads < 0) throw InvalidInput("thread count must be >= 0 (0 = all cores)");
+    if (threads > 0) {
+        control = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                        std::size_t(threads));
+    }
+}
+
+} // namespace snow

@@ -1,0 +1,146 @@
+#include "PackageTracer.h"
+
+#include "snow/AngleOfRepose.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace snow::_internal {
+
+namespace {
+
+using openvdb::Vec3d;
+
+constexpr double kGravity = 9.81;
+
+/// A unit vector perpendicular to @a n.
+Vec3d anyPerpendicular(const Vec3d& n)
+{
+    const Vec3d axis = std::abs(n.x()) < 0.9 ? Vec3d(1, 0, 0) : Vec3d(0, 1, 0);
+    Vec3d e = axis - n * axis.dot(n);
+    return e / e.length();
+}
+
+/// A random unit vector in the plane perpendicular to @a n.
+Vec3d randomTangent(const Vec3d& n, Random& random)
+{
+    const Vec3d e1 = anyPerpendicular(n), e2 = n.cross(e1);
+    const double a = 2.0 * M_PI * random.uniform();
+    return e1 * std::cos(a) + e2 * std::sin(a);
+}
+
+/// Gravity (-Z) projected onto the tangent plane, normalized; random where the plane is flat.
+Vec3d downhill(const Vec3d& n, Random& random)
+{
+    Vec3d t = Vec3d(0, 0, -1) + n * n.z();
+    const double len = t.length();
+    return len > 1e-3 ? t / len : randomTangent(n, random);
+}
+
+/// Wind package: sphere-trace along the drag model's velocity until |phi| <= r. In still air with the
+/// package at terminal speed the velocity stays (0, 0, -v_t); the drag update is kept general.
+bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, SurfaceProbe& probe)
+{
+    const double r = p.radius();
+    const double tau = c.settings->terminalSpeed / kGravity;
+    const Vec3d air(0, 0, 0);
+    while (p.steps < c.settings->maxSteps) {
+        ++p.steps;
+        const double phi = probe.value(p.position);
+        if (phi <= r) return true;
+        // No surface lies within phi - r of the sphere: a step that long cannot pass through one.
+        const double step = std::max(phi - r, 0.25 * c.voxelSize);
+        const double speed = std::max(velocity.length(), 1e-6);
+        const double dt = step / speed;
+        p.position += velocity * dt;
+        velocity += (Vec3d(0, 0, -kGravity) + (air - velocity) / tau) * dt;
+        if (!c.domain.contains(p.position)) return false;
+    }
+    return false;
+}
+
+} // namespace
+
+bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe,
+                     Random& random, DepositSite& site)
+{
+    const Vec3d e1 = anyPerpendicular(n), e2 = n.cross(e1);
+    const int samples = std::clamp(int(std::ceil(2.0 * M_PI * r / dx)), 12, 64);
+    const double tolerance = 1e-3 * dx;
+    Vec3d xi = xs;
+    bool inside = false;
+    for (int iteration = 0; iteration < 64 && !inside; ++iteration) {
+        double dmax = -1e30;
+        for (int k = 0; k < samples; ++k) {
+            const double a = 2.0 * M_PI * k / samples;
+            dmax = std::max(dmax, probe.value(xi + (e1 * std::cos(a) + e2 * std::sin(a)) * r));
+        }
+        if (dmax <= tolerance) inside = true;
+        else xi -= n * dmax;
+    }
+    if (!inside) return false;
+    // The paper's second test reads |phi(x_i)| >= |x_s - x_i|, but for a distance field that holds with
+    // equality on every flat surface; its stated purpose is that the domain still contains x_s.
+    if (probe.value(xi) > tolerance || (xs - xi).length() >= r) return false;
+
+    Vec3d down = Vec3d(0, 0, -1) + n * n.z();  // steepest descent within the tangent plane
+    down = down.length() > 1e-3 ? down / down.length() : randomTangent(n, random);
+    site.surfacePoint = xs;
+    site.centre = xi;
+    site.normal = n;
+    site.lowest = xi + down * r;
+    return true;
+}
+
+TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe)
+{
+    TraceOutcome outcome;
+    Random random(p.id ^ 0xD1B54A32D192ED03ull);
+    Vec3d velocity(0, 0, -c.settings->terminalSpeed);
+    const double r = p.radius();
+    while (p.steps < c.settings->maxSteps) {
+        if (p.kind == PackageKind::Wind) {
+            if (!fallUntilContact(p, velocity, c, probe)) {
+                outcome.end = c.domain.contains(p.position) ? TraceOutcome::End::OutOfSteps
+                                                            : TraceOutcome::End::LeftDomain;
+                return outcome;
+            }
+            p.kind = PackageKind::Slide;
+        }
+        ++p.steps;
+        Vec3d x = p.position, n;
+        if (!probe.closestPoint(x, n)) {  // no usable gradient: let it fall on
+            p.kind = PackageKind::Wind;
+            p.position -= Vec3d(0, 0, c.voxelSize);
+            continue;
+        }
+        if (n.z() < 0.0) {  // a downward-facing surface cannot hold it: nudge off, it falls again
+            p.position = x + n * (r + c.voxelSize);
+            p.kind = PackageKind::Wind;
+            velocity = Vec3d(0, 0, -c.settings->terminalSpeed);
+            ++outcome.reemitted;
+            continue;
+        }
+        const double theta = surfaceAngle(n.z());
+        if (isStable(theta, c.angleOfRepose)) {
+            if (findDepositSite(x, n, r, c.voxelSize, probe, random, outcome.site)) {
+                outcome.site.angle = theta;
+                outcome.end = TraceOutcome::End::Deposit;
+                p.position = x;
+                return outcome;
+            }
+            ++outcome.skipped;
+        }
+        // Unstable (or no room to deposit): slide one voxel along gravity in the tangent plane.
+        p.position = x + downhill(n, random) * c.voxelSize;
+        outcome.slid = true;
+        if (!c.domain.contains(p.position)) {
+            outcome.end = TraceOutcome::End::LeftDomain;
+            return outcome;
+        }
+    }
+    outcome.end = TraceOutcome::End::OutOfSteps;
+    return outcome;
+}
+
+} // namespace snow::_internal

@@ -1,0 +1,41 @@
+// Internal: tracing one snow package against a frozen phi_D until it reaches a stable deposit site or
+// is lost (paper sections 4.2-4.4). Pure reads: many tracers run in parallel on one grid.
+#pragma once
+
+#include "Package.h"
+#include "SurfaceProbe.h"
+
+#include "snow/Buildup.h"
+
+namespace snow::_internal {
+
+/// Where packages live: leaving the box sideways or falling below its floor loses them.
+struct Domain
+{
+    openvdb::Vec3d lo, hi;  ///< hi.z() is unused: snow may grow without bound
+    bool contains(const openvdb::Vec3d& p) const
+    {
+        return p.x() >= lo.x() && p.x() <= hi.x() && p.y() >= lo.y() && p.y() <= hi.y() && p.z() >= lo.z();
+    }
+};
+
+/// Everything a trace reads; shared, read-only.
+struct TraceContext
+{
+    const openvdb::FloatGrid* surface = nullptr;
+    const BuildupSettings* settings = nullptr;
+    Domain domain;
+    double angleOfRepose = 0.0;  ///< degrees
+    double voxelSize = 0.0;
+};
+
+/// Trace @a package (position, volume and step count are updated in place).
+TraceOutcome tracePackage(Package& package, const TraceContext& context, SurfaceProbe& probe);
+
+/// Section 4.4: from a stable surface point, move the centre inwards along -n by the largest phi on the
+/// circle where the tangent plane meets the package sphere, until that circle is inside phi_D.
+/// Returns false when the test fails (the package then moves on).
+bool findDepositSite(const openvdb::Vec3d& surfacePoint, const openvdb::Vec3d& normal, double radius,
+                     double voxelSize, SurfaceProbe& probe, Random& random, DepositSite& site);
+
+} // namespace snow::_internal

@@ -34,7 +34,7 @@ run_tier() {  # name, command...
 run_tier cpp ctest --test-dir "$build" --output-on-failure --no-tests=error -j2
 export PYTHONPATH="$build/python${PYTHONPATH:+:$PYTHONPATH}"
 run_tier python /usr/bin/python3 -m pytest -q -p no:cacheprovider "$repo/tests"
-run_tier blender /usr/bin/python3 "$repo/blender_tests/run.py"
+run_tier blender /usr/bin/python3 "$repo/blender_tests/run.py" --build-python "$build/python"
 
 echo "tiers:$status"
 echo "tests: $passed passed, $failed failed"

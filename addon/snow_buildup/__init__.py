@@ -8,14 +8,25 @@ bl_info = {
     "author": "Snow Buildup contributors",
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
-    "location": "Object > Snow Buildup",
+    "location": "3D Viewport > Object > Convert Selected to Level Sets",
     "description": "Grow snow on the selected objects with an OpenVDB level-set engine",
     "category": "Physics",
 }
 
-# Submodules are imported here, not by register(), so that a missing engine (native.py loads it lazily)
-# never stops the add-on from being enabled.
-from . import native, operators, preferences  # noqa: E402
+# Blender's Reload Scripts re-runs only this file; the submodules are reloaded here, in dependency order.
+# (The compiled engine is never reloaded: a second copy of it in one process fails to import.)
+_reloading = "native" in locals()
+
+import bpy  # noqa: E402
+
+# native.py loads the engine lazily, so a missing engine never stops the add-on from being enabled.
+from . import native, mesh_export, convert, scene_import, operators, preferences  # noqa: E402
+
+if _reloading:
+    import importlib
+
+    for _module in (native, mesh_export, convert, scene_import, operators, preferences):
+        importlib.reload(_module)
 
 _classes = (
     preferences.SnowBuildupPreferences,
@@ -24,8 +35,6 @@ _classes = (
 
 
 def register():
-    import bpy
-
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object.append(operators.draw_object_menu)
@@ -33,12 +42,10 @@ def register():
         native.load()
     except native.NativeModuleError as error:
         # Enabling must succeed so that the preferences can show this message; operators report it again.
-        print(f"Snow Buildup: {error}")
+        print(error)
 
 
 def unregister():
-    import bpy
-
     bpy.types.VIEW3D_MT_object.remove(operators.draw_object_menu)
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)

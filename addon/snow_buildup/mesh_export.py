@@ -23,7 +23,7 @@ def export_objects(objects, depsgraph):
     meshes, warnings = [], []
     for ob in objects:
         if ob.type != "MESH":
-            warnings.append(f"skipped '{ob.name}': it is a {ob.type.lower()} object, not a mesh")
+            warnings.append(f"skipped '{ob.name}' ({ob.type.lower()}): not a mesh object")
             continue
         if ob.get(GENERATED_KEY):
             warnings.append(f"skipped '{ob.name}': Snow Buildup made it from a level set")
@@ -38,6 +38,12 @@ def export_objects(objects, depsgraph):
 def world_mesh(ob, depsgraph):
     """The evaluated triangles of mesh object ``ob`` in world space, as a snowbuild.Mesh."""
     snowbuild = native.load()
+    vertices, triangles = world_triangles(ob, depsgraph)
+    return snowbuild.Mesh(ob.name, vertices, triangles)
+
+
+def world_triangles(ob, depsgraph):
+    """(vertices (N, 3) float64 in world space, triangles (M, 3) int32, wound outward) of ``ob``."""
     vertices, triangles, matrix = _evaluated_triangles(ob, depsgraph)
     if len(triangles) == 0:
         raise ValueError(
@@ -48,7 +54,7 @@ def world_mesh(ob, depsgraph):
     if np.linalg.det(matrix[:3, :3]) < 0:
         # A mirroring transform turns the faces inside out; flip them so the normals point outward again.
         triangles = np.ascontiguousarray(triangles[:, ::-1])
-    return snowbuild.Mesh(ob.name, world, triangles)
+    return world, triangles
 
 
 def _evaluated_triangles(ob, depsgraph):

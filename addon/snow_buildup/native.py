@@ -63,16 +63,18 @@ def _import():
     if importlib.util.find_spec(bundled) is not None:
         try:
             return importlib.import_module(bundled)
-        except ImportError as error:  # a compiled module built for another Python or libopenvdb
+        except Exception as error:  # noqa: BLE001  (e.g. built for another Python or libopenvdb)
             problems.append(f"the engine bundled in the add-on does not load ({error})")
+    else:
+        problems.append("the add-on has no bundled engine")
     try:
         return importlib.import_module("snowbuild")
     except ModuleNotFoundError as error:
         if error.name != "snowbuild":
             problems.append(f"the snowbuild package on sys.path does not load ({error})")
         else:
-            problems.append("no snowbuild package is bundled in the add-on or on sys.path")
-    except ImportError as error:
+            problems.append("there is no snowbuild package on sys.path")
+    except Exception as error:  # noqa: BLE001
         problems.append(f"the snowbuild package on sys.path does not load ({error})")
     raise NativeModuleError(f"Snow Buildup cannot load its engine: {'; '.join(problems)}. {HOW_TO_FIX}")
 

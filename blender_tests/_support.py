@@ -1,0 +1,123 @@
+"""Shared set-up of the Blender tests: import paths, a small check runner and scene helpers.
+
+Each test_*.py runs in its own ``blender --background --factory-startup --python FILE`` and ends with
+sys.exit, because Blender itself exits 0 after a script raises.
+"""
+
+import os
+import sys
+import time
+import traceback
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+ADDON_DIR = os.path.join(REPO, "addon")
+
+
+def build_python_dir():
+    return os.environ.get("SNOWBUILD_PYTHONPATH") or os.path.join(REPO, "build", "python")
+
+
+def setup_paths(engine=True):
+    """Make ``import snow_buildup`` work, and ``import snowbuild`` too unless ``engine`` is False."""
+    paths = [build_python_dir(), ADDON_DIR] if engine else [ADDON_DIR]
+    for path in paths:
+        if path not in sys.path:
+            sys.path.insert(0, path)
+
+
+def hide_engine():
+    """Take every directory holding a snowbuild package (build dir, PYTHONPATH entries) off sys.path."""
+    sys.path[:] = [p for p in sys.path if not os.path.isdir(os.path.join(p or ".", "snowbuild"))]
+    check("snowbuild" not in sys.modules, "snowbuild was imported before hide_engine()")
+
+
+def run(*tests):
+    """Run each test function, print one line per test and exit 1 if any failed."""
+    failed = 0
+    for test in tests:
+        start = time.perf_counter()
+        try:
+            test()
+        except Exception:  # noqa: BLE001  (a test failure of any kind)
+            failed += 1
+            traceback.print_exc()
+            print(f"FAIL {test.__name__}", flush=True)
+        else:
+            print(f"ok   {test.__name__} ({time.perf_counter() - start:.2f} s)", flush=True)
+    sys.stdout.flush()
+    sys.exit(1 if failed else 0)
+
+
+def check(condition, message):
+    if not condition:
+        raise AssertionError(message)
+
+
+def clear_scene():
+    import bpy
+
+    for ob in list(bpy.data.objects):
+        bpy.data.objects.remove(ob)
+    for datablocks in (bpy.data.meshes, bpy.data.volumes, bpy.data.cameras, bpy.data.lights):
+        for block in list(datablocks):
+            datablocks.remove(block)
+
+
+def link(ob):
+    import bpy
+
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def cube_object(name, size=2.0):
+    import bmesh
+    import bpy
+
+    mesh = bpy.data.meshes.new(name)
+    bm = bmesh.new()
+    bmesh.ops.create_cube(bm, size=size)
+    bm.to_mesh(mesh)
+    bm.free()
+    return link(bpy.data.objects.new(name, mesh))
+
+
+def select_only(objects):
+    import bpy
+
+    for ob in bpy.context.view_layer.objects:
+        ob.select_set(False)
+    for ob in objects:
+        ob.select_set(True)
+
+
+def world_vertices(ob):
+    """Evaluated vertices of ``ob`` in world space, through mathutils (independent of mesh_export)."""
+    import bpy
+    import numpy as np
+
+    ob_eval = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = ob_eval.to_mesh()
+    try:
+        matrix = ob_eval.matrix_world.copy()
+        points = np.array([tuple(matrix @ v.co) for v in mesh.vertices], dtype=np.float64).reshape(-1, 3)
+    finally:
+        ob_eval.to_mesh_clear()
+    return points
+
+
+def world_bbox(ob):
+    points = world_vertices(ob)
+    check(len(points) > 0, f"'{ob.name}' evaluates to no vertices")
+    return points.min(axis=0), points.max(axis=0)
+
+
+def box_mesh(snowbuild, name, lo, hi):
+    """An axis-aligned box as a snowbuild.Mesh (outward quads)."""
+    import numpy as np
+
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=np.float64)
+    vertices = np.asarray(lo) + corners * (np.asarray(hi) - np.asarray(lo))
+    quads = np.array([[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]])
+    return snowbuild.Mesh(name, vertices, None, quads)

@@ -181,6 +181,7 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["slid"] = s.slid;
     d["skipped"] = s.skipped;
     d["lost"] = s.lost;
+    d["stuck"] = s.stuck;
     d["remainders"] = s.remainders;
     d["batches"] = s.batches;
     d["reinit_voxels"] = s.reinitVoxels;
@@ -196,6 +197,18 @@ py::dict statsToDict(const snow::FrameStats& s)
     return d;
 }
 
+const char* depositDomainName(snow::DepositDomain d)
+{
+    return d == snow::DepositDomain::FitVolume ? "fit_volume" : "package_sphere";
+}
+
+snow::DepositDomain depositDomainFromName(const std::string& name)
+{
+    if (name == "package_sphere") return snow::DepositDomain::PackageSphere;
+    if (name == "fit_volume") return snow::DepositDomain::FitVolume;
+    throw snow::InvalidInput("deposit_domain must be 'package_sphere' or 'fit_volume', got '" + name + "'");
+}
+
 py::dict settingsToDict(const snow::BuildupSettings& s)
 {
     py::dict d;
@@ -208,6 +221,7 @@ py::dict settingsToDict(const snow::BuildupSettings& s)
     d["seed"] = s.seed;
     d["min_package_volume"] = s.minPackageVolume;
     d["max_steps"] = s.maxSteps;
+    d["deposit_domain"] = depositDomainName(s.depositDomain);
     return d;
 }
 
@@ -378,6 +392,9 @@ PYBIND11_MODULE(_core, m)
         .def_readwrite("seed", &snow::BuildupSettings::seed)
         .def_readwrite("min_package_volume", &snow::BuildupSettings::minPackageVolume)
         .def_readwrite("max_steps", &snow::BuildupSettings::maxSteps)
+        .def_property("deposit_domain",
+            [](const snow::BuildupSettings& s) { return depositDomainName(s.depositDomain); },
+            [](snow::BuildupSettings& s, const std::string& name) { s.depositDomain = depositDomainFromName(name); })
         .def("validate", &snow::validateSettings)
         .def("to_dict", &settingsToDict);
 

@@ -115,8 +115,9 @@ class BuildupSettings:
     terminal_speed: float  # fall speed of a snowflake in still air (m/s)
     buffer_size: int  # deposits per batch before a (masked) re-initialization
     seed: int
-    min_package_volume: float  # remainders below this are not traced (m^3); 0 = one voxel
+    min_package_volume: float  # remainders below this are not traced (m^3); 0 = a quarter voxel
     max_steps: int  # steps a package may take before it counts as lost
+    deposit_domain: str  # "package_sphere" (the paper, default) or "fit_volume" (see Buildup.h)
     def __init__(self) -> None: ...
     def to_dict(self) -> dict[str, float | int]: ...
 
@@ -140,6 +141,9 @@ class Simulation:
     def run_frame(self, interrupter: Optional[Interrupter] = None) -> dict[str, float | int]:
         """Emit, trace, deposit and re-initialize one frame; returns its statistics. GIL released.
         Raises Cancelled (state unchanged: the last complete frame stays intact)."""
+
+def required_half_width(radius: float, voxel_size: float) -> float:
+    """Narrow-band half width (voxels) the collision test |phi| <= r needs: max(3, ceil(r / dx) + 2)."""
 
 def set_thread_count(n: int) -> None:
     """Limit TBB to n threads for the following calls (0 = all cores)."""

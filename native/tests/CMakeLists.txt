@@ -1,6 +1,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 add_executable(snowengine_tests
+  test_buildup.cc
   test_mesh.cc
   test_scan_convert.cc
   test_vdb_file.cc

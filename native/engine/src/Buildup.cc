@@ -14,6 +14,8 @@
 #include <tbb/parallel_for.h>
 
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <cmath>
 #include <deque>
 #include <mutex>
@@ -26,6 +28,10 @@ namespace {
 
 using openvdb::Vec3d;
 using namespace _internal;
+
+// Remainders below a quarter voxel are not traced: their shapes would be far thinner than a voxel. At a
+// whole voxel, packages only a few voxels across dropped ~9% of their snow this way; at a quarter, ~2%.
+constexpr double kDefaultMinVoxels = 0.25;
 
 class Stopwatch
 {
@@ -86,6 +92,101 @@ std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceCon
     return outcomes;
 }
 
+/// March from @a point (inside phi_D) along @a direction to the surface. The lowest boundary point
+/// lies inside by construction, up to a domain radius deep: a closest-point projection from there can
+/// land on the far side of a thin object (the underside of a slab) instead of the top.
+openvdb::Vec3d liftToSurface(SurfaceProbe& probe, openvdb::Vec3d point, const openvdb::Vec3d& direction)
+{
+    for (int i = 0; i < 64; ++i) {
+        const double phi = probe.value(point);
+        if (phi >= 0.0) break;
+        point += direction * (-phi + 1e-6);  // |phi| is a safe step: no surface lies closer
+    }
+    return point;
+}
+
+/// The shape of a deposit at @a site with a domain of radius @a radius.
+DepositShape shapeAt(const FrameRun& run, const DepositSite& site, double radius)
+{
+    DepositShape shape;
+    shape.centre = site.centre;
+    shape.normal = site.normal;
+    shape.profile.r = radius;
+    shape.profile.alpha = run.settings.alpha;
+    shape.profile.h = ShapeFunction::stableHeight(radius, site.angle, run.context.angleOfRepose);
+    // Fill below the tangent plane only as deep as the centre was moved in (plus a voxel): enough to
+    // close the gap to the surface, never a ball hanging below it.
+    shape.floor = (site.surfacePoint - site.centre).length() + run.context.voxelSize;
+    return shape;
+}
+
+/// A deposit's shape and the volume it would add to phi_D as it is now.
+struct Trial
+{
+    DepositShape shape;
+    DepositSite site;
+    double volume = -1.0;  ///< < 0: no deposit site for this radius
+};
+
+/// DepositDomain::FitVolume: the largest domain, between the package radius and kMaxDomain times it,
+/// whose raise adds no more than the package holds. The raise is measured (dry run), not predicted,
+/// since on bumpy snow much of a shape lies inside snow already there.
+Trial fitDomain(const FrameRun& run, const Package& p, const DepositSite& first, SurfaceProbe& probe)
+{
+    constexpr double kMaxDomain = 2.5, kGrowth = 1.3;
+    constexpr int kBisections = 4;
+    auto trial = [&](double radius) {
+        Trial t;
+        Random random(mixSeed(p.id, 0x5EEDull));
+        if (!findDepositSite(first.surfacePoint, first.normal, radius, run.context.voxelSize, probe, random, t.site)) {
+            return t;
+        }
+        t.site.angle = first.angle;
+        t.site.radius = radius;
+        t.shape = shapeAt(run, t.site, radius);
+        t.volume = measureDeposit(run.surface, t.shape);
+        return t;
+    };
+    const double rMax = kMaxDomain * p.radius();
+    Trial lo = trial(std::min(p.radius(), first.radius));
+    if (lo.volume < 0.0 || lo.volume >= p.volume || first.radius < p.radius()) return lo;
+    Trial hi;
+    for (double radius = std::max(first.radius, p.radius() * kGrowth);; radius = std::min(radius * kGrowth, rMax)) {
+        hi = trial(radius);
+        if (hi.volume < 0.0) return lo;  // no room for a wider domain here
+        if (hi.volume >= p.volume) break;
+        lo = hi;
+        if (radius >= rMax) return lo;
+    }
+    for (int i = 0; i < kBisections; ++i) {
+        Trial mid = trial(0.5 * (lo.site.radius + hi.site.radius));
+        if (mid.volume < 0.0) break;
+        (mid.volume < p.volume ? lo : hi) = mid;
+    }
+    return lo;
+}
+
+/// Raise phi_D for package @a p at the stable site its trace found; returns the volume really added
+/// and sets @a lowest to where a remainder goes.
+double depositPackage(FrameRun& run, const Package& p, const DepositSite& traced, openvdb::MaskGrid& changed,
+                      openvdb::Vec3d& lowest)
+{
+    DepositSite site = traced;
+    DepositShape shape = shapeAt(run, site, site.radius);
+    if (run.settings.depositDomain == DepositDomain::FitVolume) {
+        SurfaceProbe probe(run.surface);  // phi_D with this batch's earlier deposits
+        const Trial fit = fitDomain(run, p, traced, probe);
+        if (fit.volume >= 0.0) {
+            site = fit.site;
+            shape = fit.shape;
+        }
+    }
+    const double added = applyDeposit(run.surface, changed, shape);
+    SurfaceProbe raised(run.surface);
+    lowest = liftToSurface(raised, site.lowest, site.normal);
+    return std::min(added, p.volume);
+}
+
 /// Apply a batch's outcomes in package order (deterministic), queueing remainders.
 void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vector<TraceOutcome>& outcomes,
                 openvdb::MaskGrid& changed)
@@ -98,14 +199,12 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         run.stats.slid += o.slid ? 1 : 0;
         if (o.end != TraceOutcome::End::Deposit) {
             ++run.stats.lost;
+            if (o.end == TraceOutcome::End::OutOfSteps) ++run.stats.stuck;
             run.stats.volumeLost += p.volume;
             continue;
         }
-        ShapeFunction shape;
-        shape.r = p.radius();
-        shape.alpha = run.settings.alpha;
-        shape.h = ShapeFunction::stableHeight(shape.r, o.site.angle, run.context.angleOfRepose);
-        const double added = std::min(applyDeposit(run.surface, changed, o.site, shape), p.volume);
+        openvdb::Vec3d lowest;
+        const double added = depositPackage(run, p, o.site, changed, lowest);
         ++run.stats.deposits;
         run.stats.volumeAdded += added;
         const double remainder = p.volume - added;
@@ -114,7 +213,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
             continue;
         }
         Package next;
-        next.position = o.site.lowest;
+        next.position = lowest;
         next.volume = remainder;
         next.kind = PackageKind::Slide;
         next.id = mixSeed(p.id, std::uint64_t(p.steps));
@@ -194,7 +293,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     openvdb::FloatGrid::Ptr work = mSurface->deepCopy();  // a cancel leaves mSurface untouched
 
     const double dx = work->voxelSize()[0];
-    FrameRun run{*work, mSettings, {}, mSettings.minPackageVolume > 0 ? mSettings.minPackageVolume : dx * dx * dx,
+    FrameRun run{*work, mSettings, {}, mSettings.minPackageVolume > 0 ? mSettings.minPackageVolume : kDefaultMinVoxels * dx * dx * dx,
                  {}, {}};
     run.stats.frame = mFrame + 1;
     run.context.surface = work.get();

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace snow::_internal {
 
@@ -13,61 +14,107 @@ namespace {
 /// Fraction of a voxel inside the surface, for a distance @a phi at its centre.
 inline double insideFraction(double phi, double dx) { return std::clamp(0.5 - phi / dx, 0.0, 1.0); }
 
-/// Approximate signed distance to the deposit solid: below the graph of F_s and inside the sphere.
-inline double shapeDistance(const openvdb::Vec3d& w, const openvdb::Vec3d& n, const ShapeFunction& f)
+/// Approximate signed distance to the deposit solid: below the graph of F_s, inside the sphere, above
+/// the floor.
+inline double shapeDistance(const openvdb::Vec3d& w, const DepositShape& s)
 {
-    const double z = w.dot(n);
-    const double d = (w - n * z).length();
+    const ShapeFunction& f = s.profile;
+    const double z = w.dot(s.normal);
+    const double d = (w - s.normal * z).length();
     const double slope = f.slope(d);
     const double graph = (z - f(d)) / std::sqrt(1.0 + slope * slope);  // first-order distance to a graph
     const double sphere = w.length() - f.r;
-    return std::max(graph, sphere);
+    const double floor = -z - s.floor;
+    return std::max({graph, sphere, floor});
 }
 
-} // namespace
-
-double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositSite& site,
-                    const ShapeFunction& shape)
+/// Visit every voxel whose value the union with @a shape lowers: body(ijk, old, new).
+template<typename AccessorT, typename Body>
+void forEachRaisedVoxel(AccessorT& acc, double dx, float band, const DepositShape& shape, Body&& body)
 {
-    const double dx = surface.voxelSize()[0];
-    const double band = surface.background();
-    const double reach = shape.r + band;  // the new surface lies within r; its band within r + band
-    const openvdb::Vec3d c = site.centre;
+    const double reach = shape.profile.r + band;  // the new surface lies within r; its band within r + band
+    const openvdb::Vec3d c = shape.centre;
     const openvdb::Coord lo = openvdb::Coord::floor((c - openvdb::Vec3d(reach)) / dx);
     const openvdb::Coord hi = openvdb::Coord::floor((c + openvdb::Vec3d(reach)) / dx) + openvdb::Coord(1);
-    auto acc = surface.getAccessor();
-    auto mask = changed.getAccessor();
-    double added = 0.0;
     openvdb::Coord ijk;
     for (ijk[0] = lo[0]; ijk[0] <= hi[0]; ++ijk[0]) {
         for (ijk[1] = lo[1]; ijk[1] <= hi[1]; ++ijk[1]) {
             for (ijk[2] = lo[2]; ijk[2] <= hi[2]; ++ijk[2]) {
                 const openvdb::Vec3d w = ijk.asVec3d() * dx - c;
                 if (w.lengthSqr() > reach * reach) continue;
-                const double phi = shapeDistance(w, site.normal, shape);
+                const double phi = shapeDistance(w, shape);
                 const float old = acc.getValue(ijk);
                 if (phi >= double(old)) continue;
-                const float updated = float(std::max(phi, -double(band)));
-                added += insideFraction(updated, dx) - insideFraction(old, dx);
-                acc.setValue(ijk, updated);
-                mask.setValueOn(ijk);
+                body(ijk, old, float(std::max(phi, -double(band))));
             }
         }
     }
+}
+
+} // namespace
+
+double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape)
+{
+    const double dx = surface.voxelSize()[0];
+    auto acc = surface.getConstAccessor();
+    double added = 0.0;
+    forEachRaisedVoxel(acc, dx, surface.background(), shape, [&](const openvdb::Coord&, float old, float updated) {
+        added += insideFraction(updated, dx) - insideFraction(old, dx);
+    });
     return added * dx * dx * dx;
 }
 
-std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed)
+double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape)
 {
+    const double dx = surface.voxelSize()[0];
+    auto acc = surface.getAccessor();
+    auto mask = changed.getAccessor();
+    double added = 0.0;
+    forEachRaisedVoxel(acc, dx, surface.background(), shape, [&](const openvdb::Coord& ijk, float old, float updated) {
+        added += insideFraction(updated, dx) - insideFraction(old, dx);
+        acc.setValue(ijk, updated);
+        mask.setValueOn(ijk);
+    });
+    return added * dx * dx * dx;
+}
+
+std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations)
+{
+    using LeafT = openvdb::FloatTree::LeafNodeType;
     if (changed.tree().empty()) return 0;
     // Upwind differences of the changed voxels' neighbours change too.
     openvdb::tools::dilateActiveValues(changed.tree(), 1, openvdb::tools::NN_FACE,
                                        openvdb::tools::IGNORE_TILES);
     changed.tree().topologyIntersection(surface.tree());
     const std::size_t voxels = changed.tree().activeVoxelCount();
-    openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(surface);
-    tracker.setNormCount(3);
+
+    // LevelSetTracker::normalize(mask) walks and double-buffers every leaf of the grid it is given, on
+    // every call. So it is given a grid holding only the changed leaves plus a halo for its WENO stencil;
+    // the cost then follows the changed region, not the whole band (and a frame has many batches).
+    openvdb::MaskTree halo(changed.tree());
+    openvdb::tools::dilateActiveValues(halo, 3, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+    auto local = openvdb::FloatGrid::create(surface.background());
+    local->setTransform(surface.transform().copy());
+    local->setGridClass(openvdb::GRID_LEVEL_SET);
+    const auto acc = surface.getConstAccessor();
+    for (auto leaf = halo.cbeginLeaf(); leaf; ++leaf) {
+        const openvdb::Coord origin = leaf->origin();
+        if (const LeafT* source = acc.probeConstLeaf(origin)) {
+            local->tree().addLeaf(new LeafT(*source));
+        } else {  // inside or outside a tile: keep its sign for the stencil
+            local->tree().addTile(1, origin, acc.getValue(origin), false);
+        }
+    }
+    openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(*local);
+    tracker.setNormCount(iterations);
     tracker.normalize(&changed.tree());
+
+    for (auto leaf = changed.tree().cbeginLeaf(); leaf; ++leaf) {
+        LeafT* target = surface.tree().probeLeaf(leaf->origin());
+        const LeafT* source = local->tree().probeConstLeaf(leaf->origin());
+        if (!target || !source) continue;
+        for (auto it = leaf->cbeginValueOn(); it; ++it) target->setValueOnly(it.pos(), source->getValue(it.pos()));
+    }
     return voxels;
 }
 

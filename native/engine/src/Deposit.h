@@ -10,15 +10,28 @@
 
 namespace snow::_internal {
 
-/// Union phi_D with the solid under F_s placed at @a site (axis along its normal, bounded by the
-/// sphere of radius shape.r about the centre), writing only voxels within the band of the new surface.
-/// Marks every written voxel in @a changed and returns the volume really added (m^3), measured on
-/// phi_D with a one-voxel smeared Heaviside before and after.
-double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositSite& site,
-                    const ShapeFunction& shape);
+/// One deposit: F_s about the axis through @a centre along @a normal, bounded by the sphere of radius
+/// profile.r about the centre and, below, by the plane at depth @a floor under the tangent plane, so a
+/// raise never leaves a ball of snow hanging off an edge (the paper propagates the existing surface
+/// outwards, which does not either).
+struct DepositShape
+{
+    openvdb::Vec3d centre;
+    openvdb::Vec3d normal;
+    ShapeFunction profile;
+    double floor = 0.0;
+};
+
+/// The volume (m^3) that applyDeposit() would add, without changing anything.
+double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
+
+/// Union phi_D with the deposit solid, writing only voxels within the band of the new surface; marks
+/// every written voxel in @a changed and returns the volume really added (m^3), measured on phi_D with
+/// a one-voxel smeared Heaviside before and after.
+double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);
 
 /// Re-initialize (solve |grad phi| = 1 for) only the voxels in @a changed, grown by one voxel, with
-/// OpenVDB's LevelSetTracker. Returns the number of voxels in the mask.
-std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed);
+/// @a iterations pseudo-time steps. Returns the number of voxels re-initialized.
+std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations = 3);
 
 } // namespace snow::_internal

@@ -55,6 +55,7 @@ struct DepositSite
     openvdb::Vec3d normal;        ///< n at x_s
     openvdb::Vec3d lowest;        ///< lowest point of the domain's boundary circle, for the remainder
     double angle = 0.0;           ///< theta at x_s, degrees
+    double radius = 0.0;          ///< radius of the deposit's domain (see DepositDomain)
 };
 
 /// How a trace ended, and what happened on the way.

@@ -1,6 +1,7 @@
 #include "PackageTracer.h"
 
 #include "snow/AngleOfRepose.h"
+#include "snow/ShapeFunction.h"
 
 #include <algorithm>
 #include <cmath>
@@ -12,6 +13,7 @@ namespace {
 using openvdb::Vec3d;
 
 constexpr double kGravity = 9.81;
+constexpr int kMaxNudges = 32;
 
 /// A unit vector perpendicular to @a n.
 Vec3d anyPerpendicular(const Vec3d& n)
@@ -59,6 +61,17 @@ bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, Surfac
     return false;
 }
 
+/// Radius of the region a deposit at a site of angle @a theta may raise (see DepositDomain).
+double depositRadius(const Package& p, double theta, const TraceContext& c)
+{
+    const double r = p.radius();
+    if (c.settings->depositDomain == DepositDomain::PackageSphere) return r;
+    const double heightRatio = ShapeFunction::stableHeight(1.0, theta, c.angleOfRepose);  // h / r, <= 1
+    if (heightRatio <= 0.0) return r;
+    const double fit = std::cbrt(p.volume / (M_PI * heightRatio * ShapeFunction::volumeFactor(c.settings->alpha)));
+    return std::clamp(fit, r, 2.0 * r);
+}
+
 } // namespace
 
 bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe,
@@ -83,8 +96,13 @@ bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, Surfa
     // equality on every flat surface; its stated purpose is that the domain still contains x_s.
     if (probe.value(xi) > tolerance || (xs - xi).length() >= r) return false;
 
+    // The lowest point of the boundary circle, where the remainder goes. Where the circle's height
+    // varies by less than a quarter voxel, below what the grid resolves, no point is lowest: a seeded
+    // random one is taken. (Always going "downhill" there drains a level snowfield off its edges: each
+    // remainder chain hops ~10 r along the faint slope a finite field always has.)
     Vec3d down = Vec3d(0, 0, -1) + n * n.z();  // steepest descent within the tangent plane
-    down = down.length() > 1e-3 ? down / down.length() : randomTangent(n, random);
+    const double tilt = down.length();         // sine of the tangent plane's slope
+    down = r * tilt > 0.25 * dx ? down / tilt : randomTangent(n, random);
     site.surfacePoint = xs;
     site.centre = xi;
     site.normal = n;
@@ -115,6 +133,8 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
             continue;
         }
         if (n.z() < 0.0) {  // a downward-facing surface cannot hold it: nudge off, it falls again
+            // In a gap narrower than the package it falls straight back onto the same face: stuck.
+            if (outcome.reemitted >= kMaxNudges) break;
             p.position = x + n * (r + c.voxelSize);
             p.kind = PackageKind::Wind;
             velocity = Vec3d(0, 0, -c.settings->terminalSpeed);
@@ -123,11 +143,18 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         }
         const double theta = surfaceAngle(n.z());
         if (isStable(theta, c.angleOfRepose)) {
-            if (findDepositSite(x, n, r, c.voxelSize, probe, random, outcome.site)) {
-                outcome.site.angle = theta;
-                outcome.end = TraceOutcome::End::Deposit;
-                p.position = x;
-                return outcome;
+            // FitVolume may shrink the domain where the full one finds no room (next to a sharp edge,
+            // where the boundary circle never gets inside): a small deposit plus a remainder beats
+            // sliding off.
+            const double smallest = c.settings->depositDomain == DepositDomain::FitVolume ? 1.5 * c.voxelSize : r;
+            for (double domain = depositRadius(p, theta, c); domain >= std::min(smallest, r); domain /= 1.5) {
+                if (findDepositSite(x, n, domain, c.voxelSize, probe, random, outcome.site)) {
+                    outcome.site.angle = theta;
+                    outcome.site.radius = domain;
+                    outcome.end = TraceOutcome::End::Deposit;
+                    p.position = x;
+                    return outcome;
+                }
             }
             ++outcome.skipped;
         }

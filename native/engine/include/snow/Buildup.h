@@ -11,6 +11,18 @@
 
 namespace snow {
 
+/// How large a region one deposit may raise.
+enum class DepositDomain {
+    /// The paper's rule: the package's own sphere. A stable shape there holds at most ~22% of the
+    /// package (V_s <= 0.91 r^3 of 4.19 r^3), so each package becomes a chain of ~10-15 deposits whose
+    /// remainders hop outwards ~10 r in all: on a level 2.5 m field with r = 5 cm, 48% of the snow hopped
+    /// off the edges and the middle came out 6% thin.
+    PackageSphere,
+    /// A sphere grown until one stable shape holds the whole package (1.66 r on level ground), at most
+    /// twice the package radius; only steep sites, where the stable height is small, leave remainders.
+    FitVolume,
+};
+
 /// Every setting of a run. Metres, seconds, degrees C; Z is up and gravity is -Z.
 struct BuildupSettings
 {
@@ -21,8 +33,9 @@ struct BuildupSettings
     double terminalSpeed = 1.0;    ///< snowflake fall speed in still air (m/s), 0.3-3
     int bufferSize = 128;          ///< deposits applied between two (masked) re-initializations
     std::uint64_t seed = 0;        ///< same seed, same snow, on any number of threads
-    double minPackageVolume = 0.0; ///< remainders at or below this are not traced (m^3); 0 = one voxel
-    int maxSteps = 20000;          ///< steps a package may take before it counts as lost
+    double minPackageVolume = 0.0; ///< remainders at or below this are not traced (m^3); 0 = a quarter voxel
+    int maxSteps = 5000;           ///< steps a package may take before it counts as lost
+    DepositDomain depositDomain = DepositDomain::PackageSphere;
 };
 
 /// Throws InvalidInput naming the bad setting and its valid range.
@@ -38,6 +51,7 @@ struct FrameStats
     std::int64_t slid = 0;         ///< packages that slid at least one step
     std::int64_t skipped = 0;      ///< stable points where the deposit test failed (section 4.4)
     std::int64_t lost = 0;         ///< packages that left the domain or ran out of steps
+    std::int64_t stuck = 0;        ///< of those, the ones that ran out of steps inside the domain
     std::int64_t remainders = 0;   ///< smaller slide packages made from deposit remainders
     double volumeEmitted = 0.0;
     double volumeAdded = 0.0;      ///< sum of the volumes each raise really added, measured on phi_D

@@ -1,0 +1,360 @@
+"""The frame driver: scan-convert a scene, run the buildup frame by frame, keep every frame on disk.
+
+Shared by the command line (``python3 -m snowbuild run``) and the Blender add-on, so it never imports bpy
+and never prints: it reports through a ``progress`` callback that receives :class:`Progress` values (from
+the thread that calls :meth:`Bake.run`).
+
+The cache directory holds, for every frame N (frame 0 is the scene before any snow, frame N is N frames
+of snowfall):
+
+* ``snow_NNNN.vdb``: the grids ``surface`` (phi_D), ``solid`` (phi_S) and ``snow`` (the snow layer), with
+  file metadata ``frame``, ``emission_carry``, ``scene_digest``, ``half_width``, every setting but
+  ``frames`` as ``setting_<name>``, every statistic of the frame as ``stat_<name>`` and the timings as
+  ``time_<name>`` (scalars only).
+* ``snow_NNNN.json``: ``{"format": "snowbuild-frame", "version": 1, "frame", "settings", "statistics",
+  "timings", "emission_carry", "scene_digest", "snowbuild_version"}``.
+
+Both are written atomically (a temporary file renamed into place), the VDB first: a frame whose JSON
+exists is complete. A bake into a directory that already holds frames 0..k of the same scene and settings
+continues at k + 1 from frame k's grids; one with different settings or geometry is refused (bake into a
+new directory or :func:`free` the cache first). Frames between the cache's last one and the first frame
+asked for are baked and written too: frame N needs frames 1..N-1 first, and the cache stays contiguous.
+
+Cancel with the :class:`snowbuild.Interrupter` passed in; the frame being run is dropped, every completed
+frame stays on disk, and :meth:`Bake.run` returns a result with ``canceled`` set.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Optional, Sequence
+
+from . import _core
+from .scene import Scene, buildup_settings, validate_settings
+
+__all__ = [
+    "Bake",
+    "BakeResult",
+    "CacheMismatch",
+    "Progress",
+    "band_half_width",
+    "cached_frames",
+    "frame_path",
+    "free",
+]
+
+FORMAT = "snowbuild-frame"
+FORMAT_VERSION = 1
+_OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json)(\.tmp\d+)?$")
+# Settings that say which frames to bake, not what a frame holds: not compared on resume.
+_NOT_COMPARED = ("frames",)
+
+
+class CacheMismatch(ValueError):
+    """The directory holds frames of a different scene or different settings."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One report from a bake.
+
+    kind: "scan" (scan conversion starts; frame 0), "resume" (continuing from cached frame `frame`),
+    "frame" (frame `frame` is on disk; `stats` and `seconds` are its statistics and run time),
+    "up_to_date" (nothing to do), "canceled" (frame `frame` was canceled) or "done".
+    """
+
+    kind: str
+    frame: int
+    last: int
+    seconds: float = 0.0
+    stats: Mapping[str, Any] = field(default_factory=dict)
+    message: str = ""
+
+
+@dataclass
+class BakeResult:
+    first: int
+    last: int
+    written: list[int]
+    resumed_from: Optional[int]
+    canceled: bool = False
+    canceled_at: Optional[int] = None
+    message: str = ""
+
+
+def frame_path(directory: str | os.PathLike, frame: int, ext: str = "vdb") -> str:
+    return os.path.join(os.fspath(directory), f"snow_{frame:04d}.{ext}")
+
+
+def band_half_width(radius: float, voxel_size: float) -> float:
+    """Narrow-band half width in voxels, max(3, ceil(r / dx) + 2): collision needs |phi| <= r in the band."""
+    engine = getattr(_core, "required_half_width", None)
+    if engine is not None:
+        return float(engine(radius, voxel_size))
+    return float(max(3, math.ceil(radius / voxel_size) + 2))
+
+
+def _scalar(v: Any) -> bool:
+    return isinstance(v, (bool, int, float, str))
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, Mapping):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, (bool, int, float, str)) or v is None:
+        return v
+    return str(v)
+
+
+def _write_json_atomic(path: str, data: Mapping[str, Any]) -> None:
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            json.dump(_json_safe(data), f, indent=1, sort_keys=True, allow_nan=False)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _read_frame_json(path: str) -> Optional[dict[str, Any]]:
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        return None
+    return data
+
+
+def _compared(settings: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in settings.items() if k not in _NOT_COMPARED}
+
+
+def _cached(directory: str) -> tuple[int, dict[int, dict[str, Any]]]:
+    """(k, {frame: json}) where frames 0..k are complete (json and vdb present); k = -1 for none."""
+    frames: dict[int, dict[str, Any]] = {}
+    try:
+        names = os.listdir(directory)
+    except FileNotFoundError:
+        return -1, frames
+    for name in names:
+        m = _OWN_FILE.match(name)
+        if not m or m.group(2) != "json" or m.group(3):
+            continue
+        n = int(m.group(1))
+        data = _read_frame_json(os.path.join(directory, name))
+        if data is not None and data.get("frame") == n:
+            frames[n] = data
+    k = -1
+    while (k + 1) in frames and os.path.isfile(frame_path(directory, k + 1, "vdb")):
+        k += 1
+    return k, frames
+
+
+def cached_frames(directory: str | os.PathLike) -> int:
+    """The last frame k such that frames 0..k are complete in the directory; -1 when there are none."""
+    return _cached(os.fspath(directory))[0]
+
+
+def free(directory: str | os.PathLike) -> list[str]:
+    """Delete the files a bake wrote in `directory` (snow_NNNN.vdb/.json and their temporaries), nothing else.
+
+    Returns the paths removed. The directory itself and any other file in it are left alone.
+    """
+    directory = os.fspath(directory)
+    removed: list[str] = []
+    try:
+        names = sorted(os.listdir(directory))
+    except FileNotFoundError:
+        return removed
+    for name in names:
+        if not _OWN_FILE.match(name):
+            continue
+        path = os.path.join(directory, name)
+        if os.path.isfile(path) or os.path.islink(path):
+            os.remove(path)
+            removed.append(path)
+    return removed
+
+
+def _differences(cached: Mapping[str, Any], now: Mapping[str, Any]) -> str:
+    parts = []
+    for key in sorted(set(cached) | set(now)):
+        a, b = cached.get(key, "(unset)"), now.get(key, "(unset)")
+        if a != b:
+            parts.append(f"{key}: {a!r} in the cache, {b!r} now")
+    return "; ".join(parts)
+
+
+class Bake:
+    """Bake frames of one scene into one directory.
+
+    meshes: world-space snowbuild.Mesh values (not needed when resuming, but always checked for shape).
+    settings: a scene settings dict (see snowbuild.scene; validated here, defaults filled in).
+    digest: identifies the geometry, stored in each frame and compared on resume; give
+        snowbuild.scene.geometry_digest() of the world-space arrays. Without it one is made from the
+        meshes' names, counts and areas.
+    progress: called with a Progress for each step (from the thread running run()).
+    interrupter: a snowbuild.Interrupter; cancel() it from any thread to stop.
+    threads: limit the engine's threads (0 = all cores; None = leave as is).
+    """
+
+    def __init__(self, meshes: Sequence[Any], settings: Mapping[str, Any], directory: str | os.PathLike, *,
+                 digest: Optional[str] = None, progress: Optional[Callable[[Progress], None]] = None,
+                 interrupter: Optional[Any] = None, threads: Optional[int] = None) -> None:
+        self.meshes = list(meshes)
+        self.settings = validate_settings(settings, "settings")
+        self.directory = os.fspath(directory)
+        self.digest = digest if digest is not None else self._mesh_digest(self.meshes)
+        self.progress = progress
+        self.interrupter = interrupter
+        self.threads = threads
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 0):
+            raise ValueError(f"threads must be a whole number >= 0 (0 = all cores), got {threads!r}")
+        self.half_width = band_half_width(self.settings["radius"], self.settings["voxel_size"]) \
+            if "radius" in self.settings else 3.0
+
+    @classmethod
+    def from_scene(cls, scene: Scene, directory: str | os.PathLike, **kwargs: Any) -> "Bake":
+        return cls(scene.meshes(), scene.settings, directory, digest=scene.digest(), **kwargs)
+
+    @staticmethod
+    def _mesh_digest(meshes: Sequence[Any]) -> str:
+        import hashlib
+        h = hashlib.sha256()
+        for m in meshes:
+            h.update(f"{m.name}\0{m.vertex_count}\0{m.triangle_count}\0{m.quad_count}\0{m.area:.12e}\0".encode())
+        return "counts:" + h.hexdigest()
+
+    def _emit(self, kind: str, frame: int, last: int, seconds: float = 0.0,
+              stats: Optional[Mapping[str, Any]] = None, message: str = "") -> None:
+        if self.progress is not None:
+            self.progress(Progress(kind, frame, last, seconds, dict(stats or {}), message))
+
+    def cached_frames(self) -> int:
+        """Frames 0..k of this bake are on disk (checked against the settings); -1 when none."""
+        return self._check_cache()[0]
+
+    def _check_cache(self) -> tuple[int, dict[int, dict[str, Any]]]:
+        k, frames = _cached(self.directory)
+        want = _compared(self.settings)
+        for n in sorted(frames):
+            data = frames[n]
+            got = _compared(data.get("settings", {}))
+            if got != want:
+                raise CacheMismatch(
+                    f"{self.directory} holds frame {n} baked with different settings ({_differences(got, want)}); "
+                    f"bake into a new directory or free this cache first")
+            if data.get("scene_digest") != self.digest:
+                raise CacheMismatch(
+                    f"{self.directory} holds frame {n} of a different scene (the geometry changed); bake into a "
+                    f"new directory or free this cache first")
+        return k, frames
+
+    def _write_frame(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> None:
+        t0 = time.perf_counter()
+        surface, solid, snow = sim.surface, sim.solid, sim.snow_layer()
+        surface.name, solid.name, snow.name = "surface", "solid", "snow"
+        carry = float(sim.emission_carry)
+        meta: dict[str, Any] = {"frame": int(frame), "emission_carry": carry, "scene_digest": self.digest,
+                                "half_width": float(self.half_width)}
+        for k, v in _compared(self.settings).items():
+            if _scalar(v):
+                meta[f"setting_{k}"] = v
+        for k, v in stats.items():
+            if _scalar(v):
+                meta[f"stat_{k}"] = v
+        for k, v in timings.items():
+            meta[f"time_{k}"] = float(v)
+        _core.write_vdb(frame_path(self.directory, frame, "vdb"), [surface, solid, snow], meta)
+        timings = dict(timings, write_seconds=time.perf_counter() - t0)
+        _write_json_atomic(frame_path(self.directory, frame, "json"), {
+            "format": FORMAT, "version": FORMAT_VERSION, "frame": int(frame), "settings": _compared(self.settings),
+            "statistics": dict(stats), "timings": timings, "emission_carry": carry,
+            "scene_digest": self.digest, "half_width": self.half_width,
+            "snowbuild_version": _core.__version__,
+        })
+
+    def run(self, first: int = 1, last: Optional[int] = None) -> BakeResult:
+        """Make frames first..last exist in the directory (last defaults to settings['frames']).
+
+        Returns a BakeResult; a canceled bake returns one with canceled=True (nothing is raised for it).
+        Raises CacheMismatch (a ValueError) when the directory holds another bake, ValueError for bad
+        settings, OSError when the directory cannot be written, RuntimeError without the buildup engine.
+        """
+        if last is None:
+            last = int(self.settings.get("frames", 0))
+        for name, v in (("first", first), ("last", last)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"frame range: {name} frame must be a whole number >= 0, got {v!r}")
+        if last < first:
+            raise ValueError(f"frame range {first}-{last} is empty; the last frame must be >= the first")
+        for cls_name in ("Simulation", "BuildupSettings"):
+            if not hasattr(_core, cls_name):
+                raise RuntimeError(f"this build of snowbuild has no buildup engine (snowbuild.{cls_name} is "
+                                   f"missing); rebuild it")
+        os.makedirs(self.directory, exist_ok=True)
+        k, frames = self._check_cache()
+        result = BakeResult(first, last, [], k if k >= 0 else None)
+        if k >= last:
+            result.message = f"frames {first}-{last} are already in {self.directory}"
+            self._emit("up_to_date", k, last, message=result.message)
+            return result
+        if self.threads is not None:
+            _core.set_thread_count(self.threads)
+        settings = buildup_settings(self.settings)
+        frame = k + 1
+        try:
+            if k >= 0:
+                grids, _meta = _core.read_vdb(frame_path(self.directory, k, "vdb"))
+                missing = [g for g in ("solid", "surface") if g not in grids]
+                if missing:
+                    raise CacheMismatch(f"{frame_path(self.directory, k, 'vdb')} has no grid "
+                                        f"{', '.join(missing)}; free this cache and bake again")
+                carry = float(frames[k].get("emission_carry", 0.0))
+                sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry)
+                self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
+            else:
+                frame = 0
+                self._emit("scan", 0, last, message=f"scan-converting {len(self.meshes)} objects at voxel "
+                                                    f"size {self.settings['voxel_size']:g} m")
+                t0 = time.perf_counter()
+                solid = _core.scan_convert(self.meshes, self.settings["voxel_size"], self.half_width,
+                                           interrupter=self.interrupter)
+                solid.name = "solid"
+                sim = _core.Simulation(solid, settings)
+                scan_s = time.perf_counter() - t0
+                self._write_frame(sim, 0, {}, {"scan_seconds": scan_s})
+                result.written.append(0)
+                self._emit("frame", 0, last, scan_s, {"active_voxels": solid.active_voxel_count},
+                           message="scene scan-converted")
+                frame = 1
+            for frame in range(frame, last + 1):
+                t0 = time.perf_counter()
+                stats = sim.run_frame(self.interrupter)
+                run_s = time.perf_counter() - t0
+                self._write_frame(sim, frame, stats, {"frame_seconds": run_s})
+                result.written.append(frame)
+                self._emit("frame", frame, last, run_s, stats)
+        except _core.Cancelled:
+            result.canceled, result.canceled_at = True, frame
+            result.message = f"canceled at frame {frame}"
+            self._emit("canceled", frame, last, message=result.message)
+            return result
+        result.message = f"frames {first}-{last} are in {self.directory}"
+        self._emit("done", last, last, message=result.message)
+        return result

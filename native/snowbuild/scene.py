@@ -1,0 +1,434 @@
+"""Scene files: the objects snow falls on and the settings of a bake, as one small JSON file.
+
+A scene is in metres, Z up (gravity is -Z). Its schema (see also SCENE_FORMAT.md beside this module)::
+
+    {
+      "objects": [
+        {"name": "statue", "mesh": "meshes/statue.obj",            # .obj, .ply or .off
+         "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]]},
+        {"name": "ground", "primitive": "plane", "size": 4},
+        {"name": "crate", "primitive": "box", "size": [0.4, 0.4, 0.3], "matrix": ...},
+        {"name": "ball", "primitive": "sphere", "radius": 0.3, "segments": 48}
+      ],
+      "settings": {"voxel_size": 0.02, "temperature": -5, "radius": 0.05, "snowfall": 0.01, "alpha": 0.8,
+                   "terminal_speed": 1.0, "buffer_size": 128, "seed": 0, "frames": 24}
+    }
+
+Objects (at least one; names unique and non-empty):
+
+* ``name`` (str): shown in every message about the object.
+* exactly one of
+    - ``mesh`` (str): a mesh file; a relative path is relative to the folder of the scene file. Read by
+      :mod:`snowbuild.meshio` (OBJ, PLY, OFF).
+    - ``primitive`` (str): ``"plane"`` (``size``: edge length, or ``[x, y]``; default 2; a square in the XY
+      plane at z = 0, open, as a Blender ground plane), ``"box"`` (``size``: edge length or ``[x, y, z]``;
+      default 1; centred on the origin) or ``"sphere"`` (``radius``, default 1, centred on the origin;
+      ``segments`` around, default 48, with half as many rings).
+* ``matrix`` (optional, default identity): the 4x4 object-to-world matrix, row-major as Blender's
+  ``matrix_world`` prints (translation in the last column), finite, affine (last row ``0 0 0 1``) and not
+  singular. World vertex = matrix @ (x, y, z, 1).
+
+Settings (all optional; unknown keys are refused with the list of valid ones):
+
+* ``voxel_size`` (m, > 0, default 0.02): the level sets' voxel edge.
+* ``frames`` (int >= 0, default 24): frames 1..frames are baked (frame 0, before any snow, always is).
+* every field of :class:`snowbuild.BuildupSettings`, defaulting to its value there: ``temperature`` (degC
+  on [-35, 0]), ``radius`` (package radius, m, > 0), ``alpha`` ((0, 1]), ``snowfall`` (m of snow per
+  frame, >= 0), ``terminal_speed`` (m/s, > 0), ``buffer_size`` (int >= 1), ``seed`` (int >= 0),
+  ``min_package_volume`` (m^3, >= 0; 0 = one voxel), ``max_steps`` (int >= 1).
+
+Top-level keys other than ``objects`` and ``settings`` are refused, except ``comment`` (any value).
+
+Errors are ``ValueError`` whose message names the scene file, the object or setting, and the fix.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from . import _core
+from . import meshio
+
+__all__ = [
+    "SCENE_SETTINGS",
+    "Scene",
+    "SceneObject",
+    "buildup_settings",
+    "buildup_setting_names",
+    "geometry_digest",
+    "load_scene",
+    "scene_from_dict",
+    "valid_setting_names",
+    "validate_settings",
+]
+
+# ---- settings -------------------------------------------------------------------------------------
+
+# name: (kind, default or None for "BuildupSettings' default", low, low_inclusive, high, high_inclusive)
+_Range = tuple[str, Any, float | None, bool, float | None, bool]
+_KNOWN: dict[str, _Range] = {
+    "voxel_size": ("float", 0.02, 0.0, False, None, False),
+    "frames": ("int", 24, 0, True, 1_000_000, True),
+    "temperature": ("float", None, -35.0, True, 0.0, True),
+    "radius": ("float", None, 0.0, False, None, False),
+    "alpha": ("float", None, 0.0, False, 1.0, True),
+    "snowfall": ("float", None, 0.0, True, None, False),
+    "terminal_speed": ("float", None, 0.0, False, None, False),
+    "buffer_size": ("int", None, 1, True, None, False),
+    "seed": ("int", None, 0, True, 2**63 - 1, True),
+    "min_package_volume": ("float", None, 0.0, True, None, False),
+    "max_steps": ("int", None, 1, True, None, False),
+}
+# Settings that take one of a few names (the engine's enums, as text).
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "deposit_domain": ("package_sphere", "fit_volume"),
+}
+SCENE_SETTINGS = ("voxel_size", "frames")  # settings of the scene itself, not of BuildupSettings
+_STUB_BUILDUP = ("temperature", "radius", "alpha", "snowfall", "terminal_speed", "buffer_size", "seed",
+                 "min_package_volume", "max_steps")
+
+
+def _buildup_defaults() -> dict[str, Any] | None:
+    cls = getattr(_core, "BuildupSettings", None)
+    if cls is None:
+        return None
+    return dict(cls().to_dict())
+
+
+def buildup_setting_names() -> tuple[str, ...]:
+    """The fields of snowbuild.BuildupSettings (from the engine when it has them, else the documented ones)."""
+    d = _buildup_defaults()
+    return tuple(d) if d is not None else _STUB_BUILDUP
+
+
+def valid_setting_names() -> tuple[str, ...]:
+    return SCENE_SETTINGS + tuple(k for k in buildup_setting_names() if k not in SCENE_SETTINGS)
+
+
+def _check_value(key: str, value: Any, kind: str, where: str) -> float | int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{where}: setting '{key}' must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: setting '{key}' must be finite, got {value!r}")
+    if kind == "int":
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ValueError(f"{where}: setting '{key}' must be a whole number, got {value!r}")
+            value = int(value)
+        return int(value)
+    return float(value)
+
+
+def _describe_range(low, low_inc, high, high_inc) -> str:
+    if low is not None and high is not None:
+        return f"on {'[' if low_inc else '('}{low:g}, {high:g}{']' if high_inc else ')'}"
+    if low is not None:
+        return f"{'>=' if low_inc else '>'} {low:g}"
+    return f"{'<=' if high_inc else '<'} {high:g}"
+
+
+def validate_settings(settings: Mapping[str, Any], where: str = "settings",
+                      fill_defaults: bool = True) -> dict[str, Any]:
+    """Check a settings mapping and return a clean dict (ints as int, floats as float).
+
+    With fill_defaults, every valid setting is present afterwards: voxel_size and frames from this module,
+    the rest from snowbuild.BuildupSettings() when the engine has it. Raises ValueError naming `where`,
+    the setting and the allowed values.
+    """
+    if not isinstance(settings, Mapping):
+        raise ValueError(f"{where}: 'settings' must be an object of name: value, got {type(settings).__name__}")
+    valid = valid_setting_names()
+    defaults = _buildup_defaults()
+    out: dict[str, Any] = {}
+    for key, value in settings.items():
+        if key not in valid:
+            raise ValueError(f"{where}: unknown setting {key!r}; valid settings are: {', '.join(valid)}")
+        if key in _CHOICES:
+            if value not in _CHOICES[key]:
+                raise ValueError(f"{where}: setting '{key}' is {value!r} but must be one of "
+                                 f"{', '.join(map(repr, _CHOICES[key]))}")
+            out[key] = value
+            continue
+        if key in _KNOWN:
+            kind, _, low, low_inc, high, high_inc = _KNOWN[key]
+        else:  # a field the engine has that this module does not know: take its kind from the default
+            kind = "int" if defaults is not None and isinstance(defaults.get(key), int) else "float"
+            low = high = None
+            low_inc = high_inc = True
+        v = _check_value(key, value, kind, where)
+        ok = True
+        if low is not None and (v < low or (v == low and not low_inc)):
+            ok = False
+        if high is not None and (v > high or (v == high and not high_inc)):
+            ok = False
+        if not ok:
+            raise ValueError(f"{where}: setting '{key}' is {v!r} but must be "
+                             f"{_describe_range(low, low_inc, high, high_inc)}")
+        out[key] = v
+    if fill_defaults:
+        full: dict[str, Any] = {}
+        for key in valid:
+            if key in out:
+                full[key] = out[key]
+            elif key in _KNOWN and _KNOWN[key][1] is not None:
+                full[key] = _KNOWN[key][1]
+            elif defaults is not None and key in defaults:
+                full[key] = defaults[key]
+        out = full
+    return out
+
+
+def buildup_settings(settings: Mapping[str, Any]):
+    """A snowbuild.BuildupSettings with every buildup field of `settings` set (scene-only keys skipped)."""
+    cls = getattr(_core, "BuildupSettings", None)
+    if cls is None:
+        raise RuntimeError("this build of snowbuild has no buildup engine (snowbuild.BuildupSettings is "
+                           "missing); rebuild it with scripts/setup.sh")
+    s = cls()
+    names = set(buildup_setting_names())
+    for key, value in settings.items():
+        if key in names:
+            try:
+                setattr(s, key, value)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"setting '{key}' = {value!r} is not accepted: {e}") from None
+    return s
+
+
+# ---- objects --------------------------------------------------------------------------------------
+
+_PRIMITIVES = ("plane", "box", "sphere")
+_OBJECT_KEYS = {
+    None: ("name", "mesh", "primitive", "matrix"),
+    "plane": ("name", "primitive", "size", "matrix"),
+    "box": ("name", "primitive", "size", "matrix"),
+    "sphere": ("name", "primitive", "radius", "segments", "matrix"),
+}
+
+
+def _plane(sx: float, sy: float):
+    hx, hy = sx / 2, sy / 2
+    v = np.array([[-hx, -hy, 0.0], [hx, -hy, 0.0], [hx, hy, 0.0], [-hx, hy, 0.0]])
+    return v, np.zeros((0, 3), np.int64), np.array([[0, 1, 2, 3]], np.int64)
+
+
+def _box(sx: float, sy: float, sz: float):
+    h = np.array([sx, sy, sz]) / 2
+    v = np.array([[h[0] if i & 1 else -h[0], h[1] if i & 2 else -h[1], h[2] if i & 4 else -h[2]]
+                  for i in range(8)])
+    q = np.array([[0, 2, 3, 1], [0, 1, 5, 4], [0, 4, 6, 2], [1, 3, 7, 5], [2, 6, 7, 3], [4, 5, 7, 6]], np.int64)
+    return v, np.zeros((0, 3), np.int64), q
+
+
+def _sphere(radius: float, segments: int):
+    rings = max(2, segments // 2)
+    theta = np.pi * np.arange(1, rings) / rings
+    phi = 2 * np.pi * np.arange(segments) / segments
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    ring_pts = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
+    v = np.vstack([[0, 0, 1], ring_pts, [0, 0, -1]]) * radius
+    south = len(v) - 1
+
+    def ring(r, s):
+        return 1 + (r - 1) * segments + s % segments
+
+    s = np.arange(segments)
+    tris = np.vstack([np.stack([np.zeros_like(s), ring(1, s), ring(1, s + 1)], -1),
+                      np.stack([np.full_like(s, south), ring(rings - 1, s + 1), ring(rings - 1, s)], -1)])
+    r, s2 = np.meshgrid(np.arange(1, rings - 1), s, indexing="ij")
+    quads = np.stack([ring(r, s2), ring(r + 1, s2), ring(r + 1, s2 + 1), ring(r, s2 + 1)], -1).reshape(-1, 4)
+    return v, tris.astype(np.int64), quads.astype(np.int64)
+
+
+def _positive(where: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{where}: '{key}' must be a positive finite number (metres), got {value!r}")
+    return float(value)
+
+
+def _sizes(where: str, value: Any, n: int) -> tuple[float, ...]:
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            raise ValueError(f"{where}: 'size' must be one number or a list of {n}, got {len(value)} values")
+        return tuple(_positive(where, "size", x) for x in value)
+    return (_positive(where, "size", value),) * n
+
+
+def _matrix(where: str, value: Any) -> np.ndarray:
+    if value is None:
+        return np.eye(4)
+    try:
+        m = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: 'matrix' must be 4 rows of 4 numbers (row-major), got {value!r}") from None
+    if m.shape != (4, 4):
+        raise ValueError(f"{where}: 'matrix' must be 4 rows of 4 numbers (row-major), got shape "
+                         f"{tuple(m.shape)}")
+    if not np.isfinite(m).all():
+        raise ValueError(f"{where}: 'matrix' has a NaN or infinite entry")
+    if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-12):
+        raise ValueError(f"{where}: 'matrix' must be affine: its last row must be [0, 0, 0, 1] (translation goes "
+                         f"in the last column), got {m[3].tolist()}")
+    det = float(np.linalg.det(m[:3, :3]))
+    scale = float(np.abs(m[:3, :3]).max())
+    if scale == 0.0 or abs(det) <= 1e-12 * scale**3:
+        raise ValueError(f"{where}: 'matrix' is singular (it flattens the object); give each axis a non-zero scale")
+    return m
+
+
+@dataclass
+class SceneObject:
+    """One object of a scene, in its own coordinates plus the object-to-world matrix."""
+
+    name: str
+    vertices: np.ndarray  # float64 (N, 3), object space
+    triangles: np.ndarray  # int64 (M, 3)
+    quads: np.ndarray  # int64 (K, 4)
+    matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
+    source: str = ""  # the mesh file, or "primitive:NAME"
+
+    def world_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(vertices, triangles, quads) with the matrix applied; faces reversed if the matrix mirrors."""
+        m = self.matrix
+        v = self.vertices @ m[:3, :3].T + m[:3, 3]
+        t, q = self.triangles, self.quads
+        if np.linalg.det(m[:3, :3]) < 0:  # a mirror turns the faces inside out: keep them outward
+            t, q = t[:, ::-1].copy(), q[:, ::-1].copy()
+        return v, t, q
+
+    def mesh(self):
+        v, t, q = self.world_arrays()
+        return _core.Mesh(self.name, v, t if len(t) else None, q if len(q) else None)
+
+
+def geometry_digest(items: Iterable[tuple[str, Any, Any, Any]]) -> str:
+    """A SHA-256 of world-space (name, vertices, triangles, quads), to tell whether a cache is of this scene."""
+    h = hashlib.sha256()
+    for name, v, t, q in items:
+        h.update(name.encode("utf-8") + b"\0")
+        for a, dt in ((v, "<f8"), (t, "<i8"), (q, "<i8")):
+            arr = np.ascontiguousarray(np.asarray(a if a is not None else np.zeros(0), dtype=dt))
+            h.update(str(arr.shape).encode() + arr.tobytes())
+    return h.hexdigest()
+
+
+@dataclass
+class Scene:
+    """A validated scene: objects plus a full settings dict (see the module docstring)."""
+
+    objects: list[SceneObject]
+    settings: dict[str, Any]
+    path: str | None = None
+
+    def meshes(self) -> list:
+        """The objects as world-space snowbuild.Mesh values, in file order."""
+        return [o.mesh() for o in self.objects]
+
+    def digest(self) -> str:
+        return geometry_digest((o.name, *o.world_arrays()) for o in self.objects)
+
+    def buildup_settings(self):
+        return buildup_settings(self.settings)
+
+    def with_settings(self, overrides: Mapping[str, Any]) -> "Scene":
+        """A copy with some settings replaced (validated as the file's are); None values are skipped."""
+        merged = dict(self.settings)
+        merged.update({k: v for k, v in overrides.items() if v is not None})
+        where = "overrides" if self.path is None else f"{self.path} (with overrides)"
+        return Scene(list(self.objects), validate_settings(merged, where), self.path)
+
+
+def _load_object(index: int, obj: Any, base_dir: str, where_file: str, names: set[str]) -> SceneObject:
+    if not isinstance(obj, Mapping):
+        raise ValueError(f"{where_file}: objects[{index}] must be an object like "
+                         f"{{\"name\": ..., \"mesh\": ...}}, got {obj!r}")
+    name = obj.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"{where_file}: objects[{index}] needs a non-empty 'name' string")
+    where = f"{where_file}: object '{name}'"
+    if name in names:
+        raise ValueError(f"{where}: the name is used twice; give each object its own name")
+    names.add(name)
+    has_mesh, has_prim = "mesh" in obj, "primitive" in obj
+    if has_mesh == has_prim:
+        raise ValueError(f"{where}: give exactly one of 'mesh' (a file) or 'primitive' "
+                         f"({', '.join(_PRIMITIVES)})")
+    prim = obj.get("primitive") if has_prim else None
+    if has_prim and prim not in _PRIMITIVES:
+        raise ValueError(f"{where}: unknown primitive {prim!r}; choose one of {', '.join(_PRIMITIVES)}")
+    allowed = _OBJECT_KEYS[prim]
+    for key in obj:
+        if key not in allowed:
+            raise ValueError(f"{where}: unknown key {key!r}; valid keys here are: {', '.join(allowed)}")
+    matrix = _matrix(where, obj.get("matrix"))
+    if has_mesh:
+        rel = obj["mesh"]
+        if not isinstance(rel, str) or not rel:
+            raise ValueError(f"{where}: 'mesh' must be a file path string, got {rel!r}")
+        path = rel if os.path.isabs(rel) else os.path.join(base_dir, rel)
+        path = os.path.normpath(path)
+        if not os.path.isfile(path):
+            raise ValueError(f"{where}: mesh file {path!r} does not exist; fix the path ('mesh' paths are "
+                             f"relative to the scene file's folder)")
+        try:
+            v, t, q = meshio.read_mesh(path)
+        except ValueError as e:
+            raise ValueError(f"{where}: {e}") from None
+        except OSError as e:
+            raise ValueError(f"{where}: cannot read mesh file {path!r}: {e.strerror or e}") from None
+        return SceneObject(name, v, t, q, matrix, path)
+    if prim == "plane":
+        sx, sy = _sizes(where, obj.get("size", 2.0), 2)
+        v, t, q = _plane(sx, sy)
+    elif prim == "box":
+        sx, sy, sz = _sizes(where, obj.get("size", 1.0), 3)
+        v, t, q = _box(sx, sy, sz)
+    else:
+        r = _positive(where, "radius", obj.get("radius", 1.0))
+        seg = obj.get("segments", 48)
+        if isinstance(seg, bool) or not isinstance(seg, int) or not 8 <= seg <= 4096:
+            raise ValueError(f"{where}: 'segments' must be a whole number on [8, 4096], got {seg!r}")
+        v, t, q = _sphere(r, seg)
+    return SceneObject(name, v, t, q, matrix, f"primitive:{prim}")
+
+
+def scene_from_dict(data: Any, base_dir: str = ".", path: str | None = None) -> Scene:
+    """Validate a parsed scene (the JSON's top-level object); mesh paths are relative to base_dir."""
+    where = path or "scene"
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where}: the scene must be a JSON object with 'objects' and 'settings'")
+    for key in data:
+        if key not in ("objects", "settings", "comment"):
+            raise ValueError(f"{where}: unknown top-level key {key!r}; valid keys are: objects, settings, comment")
+    objs = data.get("objects")
+    if not isinstance(objs, list) or not objs:
+        raise ValueError(f"{where}: 'objects' must be a non-empty list of objects to put snow on")
+    names: set[str] = set()
+    objects = [_load_object(i, o, base_dir, where, names) for i, o in enumerate(objs)]
+    settings = validate_settings(copy.deepcopy(data.get("settings", {})), f"{where}: settings")
+    return Scene(objects, settings, path)
+
+
+def load_scene(path: str | os.PathLike) -> Scene:
+    """Read and validate a scene file (JSON); raises ValueError (bad contents) or OSError (unreadable)."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            text = f.read().decode("utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"scene file {path!r} does not exist") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a text (UTF-8) file: {e}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}:{e.lineno}:{e.colno}: not valid JSON: {e.msg}") from None
+    return scene_from_dict(data, os.path.dirname(os.path.abspath(path)), path)

@@ -16,6 +16,7 @@ add_library(snowengine STATIC
   engine/src/Meshing.cc
   engine/src/ScanConvert.cc
   engine/src/VdbFile.cc
+  engine/src/WindField.cc
 )
 target_include_directories(snowengine PUBLIC engine/include)
 target_link_libraries(snowengine PUBLIC OpenVDB::openvdb TBB::tbb)

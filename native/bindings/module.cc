@@ -18,6 +18,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -194,6 +195,14 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["time_deposit"] = s.timeDeposit;
     d["time_reinit"] = s.timeReinit;
     d["time_total"] = s.timeTotal;
+    d["wind_solved"] = s.windSolved;
+    d["wind_iterations"] = s.wind.iterations;
+    d["wind_pressure_iterations"] = s.wind.pressureIterations;
+    d["wind_change"] = s.wind.change;
+    d["wind_divergence"] = s.wind.maxDivergence;
+    d["wind_converged"] = s.wind.converged;
+    d["wind_solid_cells"] = s.wind.solidCells;
+    d["time_wind"] = s.wind.seconds;
     return d;
 }
 
@@ -222,6 +231,13 @@ py::dict settingsToDict(const snow::BuildupSettings& s)
     d["min_package_volume"] = s.minPackageVolume;
     d["max_steps"] = s.maxSteps;
     d["deposit_domain"] = depositDomainName(s.depositDomain);
+    d["wind_speed"] = s.wind.speed;
+    d["wind_direction"] = s.wind.direction;
+    d["wind_resolution"] = s.wind.resolution;
+    d["wind_padding"] = s.wind.padding;
+    d["wind_tolerance"] = s.wind.tolerance;
+    d["wind_max_iterations"] = s.wind.maxIterations;
+    d["flutter"] = s.flutter;
     return d;
 }
 
@@ -381,6 +397,65 @@ PYBIND11_MODULE(_core, m)
           py::arg("voxel_size"));
     m.def("set_thread_count", &snow::setThreadCount, py::arg("n"));
 
+    py::class_<snow::WindField, std::shared_ptr<snow::WindField>>(m, "WindField")
+        .def(py::init([](const FloatGrid& surface, const snow::BuildupSettings& s) {
+            const openvdb::CoordBBox box = surface.evalActiveVoxelBoundingBox();
+            auto field = std::make_shared<snow::WindField>(
+                openvdb::BBoxd(surface.indexToWorld(box.min()), surface.indexToWorld(box.max())), s.wind);
+            field->classify(surface);
+            return field;
+        }), py::arg("surface"), py::arg("settings"))
+        .def("solve", [](snow::WindField& w) {
+            snow::WindSolveStats st;
+            {
+                py::gil_scoped_release release;
+                st = w.solve();
+            }
+            py::dict d;
+            d["iterations"] = st.iterations;
+            d["pressure_iterations"] = st.pressureIterations;
+            d["change"] = st.change;
+            d["max_divergence"] = st.maxDivergence;
+            d["converged"] = st.converged;
+            d["solid_cells"] = st.solidCells;
+            d["seconds"] = st.seconds;
+            return d;
+        })
+        .def("velocity", [](const snow::WindField& w, const py::object& points) {
+            const auto pts = toPoints(points, "points");
+            py::array_t<double> out({py::ssize_t(pts.size()), py::ssize_t(3)});
+            auto v = out.mutable_unchecked<2>();
+            for (size_t i = 0; i < pts.size(); ++i) {
+                const openvdb::Vec3d u = w.velocity(openvdb::Vec3d(pts[i]));
+                for (int c = 0; c < 3; ++c) v(py::ssize_t(i), c) = u[c];
+            }
+            return out;
+        }, py::arg("points"))
+        .def_property_readonly("cell_size", &snow::WindField::cellSize)
+        .def_property_readonly("dims", [](const snow::WindField& w) {
+            const auto d = w.dims();
+            return py::make_tuple(d[0], d[1], d[2]);
+        })
+        .def_property_readonly("origin", [](const snow::WindField& w) {
+            const auto& o = w.origin();
+            return py::make_tuple(o[0], o[1], o[2]);
+        })
+        .def("max_divergence", &snow::WindField::maxDivergence)
+        .def("solid_face_flux", [](const snow::WindField& w) {
+            // Largest |velocity| on a face of a solid cell: must be 0.
+            double worst = 0.0;
+            const auto d = w.dims();
+            for (int k = 0; k < d[2]; ++k)
+                for (int j = 0; j < d[1]; ++j)
+                    for (int i = 0; i < d[0]; ++i) {
+                        if (!w.isSolid(i, j, k)) continue;
+                        worst = std::max({worst, std::abs(double(w.face(0, i, j, k))), std::abs(double(w.face(0, i + 1, j, k))),
+                                          std::abs(double(w.face(1, i, j, k))), std::abs(double(w.face(1, i, j + 1, k))),
+                                          std::abs(double(w.face(2, i, j, k))), std::abs(double(w.face(2, i, j, k + 1)))});
+                    }
+            return worst;
+        });
+
     py::class_<snow::BuildupSettings>(m, "BuildupSettings")
         .def(py::init<>())
         .def_readwrite("temperature", &snow::BuildupSettings::temperature)
@@ -395,16 +470,43 @@ PYBIND11_MODULE(_core, m)
         .def_property("deposit_domain",
             [](const snow::BuildupSettings& s) { return depositDomainName(s.depositDomain); },
             [](snow::BuildupSettings& s, const std::string& name) { s.depositDomain = depositDomainFromName(name); })
+        .def_property("wind_speed", [](const snow::BuildupSettings& s) { return s.wind.speed; },
+                      [](snow::BuildupSettings& s, double v) { s.wind.speed = v; })
+        .def_property("wind_direction", [](const snow::BuildupSettings& s) { return s.wind.direction; },
+                      [](snow::BuildupSettings& s, double v) { s.wind.direction = v; })
+        .def_property("wind_resolution", [](const snow::BuildupSettings& s) { return s.wind.resolution; },
+                      [](snow::BuildupSettings& s, int v) { s.wind.resolution = v; })
+        .def_property("wind_padding", [](const snow::BuildupSettings& s) { return s.wind.padding; },
+                      [](snow::BuildupSettings& s, double v) { s.wind.padding = v; })
+        .def_property("wind_tolerance", [](const snow::BuildupSettings& s) { return s.wind.tolerance; },
+                      [](snow::BuildupSettings& s, double v) { s.wind.tolerance = v; })
+        .def_property("wind_max_iterations", [](const snow::BuildupSettings& s) { return s.wind.maxIterations; },
+                      [](snow::BuildupSettings& s, int v) { s.wind.maxIterations = v; })
+        .def_readwrite("flutter", &snow::BuildupSettings::flutter)
         .def("validate", &snow::validateSettings)
         .def("to_dict", &settingsToDict);
 
     py::class_<snow::Simulation>(m, "Simulation")
         .def(py::init<FloatGrid::Ptr, const snow::BuildupSettings&>(), py::arg("solid"), py::arg("settings"))
         .def_static("restore", [](FloatGrid::Ptr solid, FloatGrid::Ptr surface, const snow::BuildupSettings& s,
-                                  int frame, double carry) {
-            return snow::Simulation(std::move(solid), std::move(surface), s, frame, carry);
+                                  int frame, double carry, const std::vector<FloatGrid::Ptr>& wind) {
+            return snow::Simulation(std::move(solid), std::move(surface), s, frame, carry,
+                                    openvdb::GridPtrVec(wind.begin(), wind.end()));
         }, py::arg("solid"), py::arg("surface"), py::arg("settings"), py::arg("frame"),
-           py::arg("emission_carry"))
+           py::arg("emission_carry"), py::arg("wind_state") = std::vector<FloatGrid::Ptr>())
+        .def("landing_point", [](snow::Simulation& sim, std::array<double, 3> start, double radius) {
+            openvdb::Vec3d p;
+            {
+                py::gil_scoped_release release;
+                p = sim.landingPoint(openvdb::Vec3d(start[0], start[1], start[2]), radius);
+            }
+            return py::make_tuple(p[0], p[1], p[2]);
+        }, py::arg("start"), py::arg("radius"))
+        .def("wind_state", [](const snow::Simulation& sim) {
+            std::vector<FloatGrid::Ptr> out;
+            for (const auto& g : sim.windState()) out.push_back(openvdb::gridPtrCast<FloatGrid>(g));
+            return out;
+        }, Release(), "Grids wind_x, wind_y, wind_z, wind_p, wind_solid to save with a frame (empty in still air).")
         .def_property_readonly("frame", &snow::Simulation::frame)
         .def_property_readonly("emission_carry", &snow::Simulation::emissionCarry)
         .def_property_readonly("settings", &snow::Simulation::settings)

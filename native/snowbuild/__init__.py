@@ -1,48 +1,11 @@
 """Snow Buildup's engine for Python: level sets, wind and snow buildup on OpenVDB.
 
-This package knows nothing of Blender; the add-on and the command line both drive it.
+This package knows nothing of Blender; the add-on and the command line both drive it. Everything public
+of the compiled ``_core`` (see ``_core.pyi``) is re-exported here.
 """
 
-from ._core import (  # noqa: F401  (re-exported API)
-    angle_of_repose,
-    BuildupSettings,
-    Cancelled,
-    DualLevelSet,
-    estimate_scan_bytes,
-    Interrupter,
-    LevelSet,
-    Mesh,
-    OpenMeshPolicy,
-    read_vdb,
-    required_half_width,
-    scan_convert,
-    set_thread_count,
-    shape_height,
-    shape_profile,
-    shape_volume,
-    Simulation,
-    write_vdb,
-    __version__,
-)
+from . import _core
+from ._core import *  # noqa: F401,F403  (the engine's API, listed in _core.pyi)
+from ._core import __version__  # noqa: F401
 
-__all__ = [
-    "angle_of_repose",
-    "BuildupSettings",
-    "Cancelled",
-    "DualLevelSet",
-    "estimate_scan_bytes",
-    "Interrupter",
-    "LevelSet",
-    "Mesh",
-    "OpenMeshPolicy",
-    "read_vdb",
-    "required_half_width",
-    "scan_convert",
-    "set_thread_count",
-    "shape_height",
-    "shape_profile",
-    "shape_volume",
-    "Simulation",
-    "write_vdb",
-    "__version__",
-]
+__all__ = sorted(name for name in dir(_core) if not name.startswith("_")) + ["__version__"]

@@ -63,6 +63,9 @@ def _setting_options() -> list[tuple[str, str, type]]:
     for name in _scene.valid_setting_names():
         if name == "frames":
             continue
+        if name in _scene.SETTING_CHOICES:
+            out.append(("--" + name.replace("_", "-"), name, str))
+            continue
         kind = _scene._KNOWN.get(name, ("int" if isinstance(defaults.get(name), int) else "float",))[0]
         out.append(("--" + name.replace("_", "-"), name, int if kind == "int" else float))
     return out

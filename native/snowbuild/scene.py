@@ -59,6 +59,7 @@ from . import meshio
 
 __all__ = [
     "SCENE_SETTINGS",
+    "SETTING_CHOICES",
     "Scene",
     "SceneObject",
     "buildup_settings",
@@ -88,7 +89,7 @@ _KNOWN: dict[str, _Range] = {
     "max_steps": ("int", None, 1, True, None, False),
 }
 # Settings that take one of a few names (the engine's enums, as text).
-_CHOICES: dict[str, tuple[str, ...]] = {
+SETTING_CHOICES: dict[str, tuple[str, ...]] = {
     "deposit_domain": ("package_sphere", "fit_volume"),
 }
 SCENE_SETTINGS = ("voxel_size", "frames")  # settings of the scene itself, not of BuildupSettings
@@ -151,10 +152,10 @@ def validate_settings(settings: Mapping[str, Any], where: str = "settings",
     for key, value in settings.items():
         if key not in valid:
             raise ValueError(f"{where}: unknown setting {key!r}; valid settings are: {', '.join(valid)}")
-        if key in _CHOICES:
-            if value not in _CHOICES[key]:
+        if key in SETTING_CHOICES:
+            if value not in SETTING_CHOICES[key]:
                 raise ValueError(f"{where}: setting '{key}' is {value!r} but must be one of "
-                                 f"{', '.join(map(repr, _CHOICES[key]))}")
+                                 f"{', '.join(map(repr, SETTING_CHOICES[key]))}")
             out[key] = value
             continue
         if key in _KNOWN:

@@ -235,6 +235,11 @@ void validateSettings(const BuildupSettings& s)
     requireRange("buffer size", s.bufferSize, 1, 1 << 20, "deposits");
     requireRange("minimum package volume", s.minPackageVolume, 0.0, 1e6, "m^3");
     requireRange("max steps", s.maxSteps, 10, 1e9, "steps");
+    requireRange("flutter", s.flutter, 0.0, 10.0, "m/s");
+    requireRange("wind speed", s.wind.speed, 0.0, 100.0, "m/s");
+    requireRange("wind direction", s.wind.direction, -360.0, 360.0, "degrees");
+    requireRange("wind resolution", s.wind.resolution, 8, 512, "cells along the longest axis");
+    requireRange("wind padding", s.wind.padding, 0.0, 4.0, "(fraction of the scene's size)");
 }
 
 double Simulation::requiredHalfWidth(double radius, double voxelSize)
@@ -252,7 +257,8 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& set
 }
 
 Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr surface,
-                       const BuildupSettings& settings, int frame, double carry)
+                       const BuildupSettings& settings, int frame, double carry,
+                       const openvdb::GridPtrVec& windState)
     : mSolid(std::move(solid)), mSurface(std::move(surface)), mSettings(settings), mFrame(frame), mCarry(carry)
 {
     if (!mSolid || !mSurface) throw InvalidInput("restoring a simulation needs both a solid and a surface grid");
@@ -261,6 +267,52 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr su
         throw InvalidInput("emission carry must lie in [0, 1), got " + std::to_string(carry));
     }
     checkGrids();
+    if (mSettings.wind.speed > 0.0 && !windState.empty()) {
+        mWind = std::make_shared<WindField>(activeWorldBox(*mSolid), mSettings.wind);
+        mWind->importState(windState);
+    }
+}
+
+std::shared_ptr<WindField> Simulation::updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats) const
+{
+    if (mSettings.wind.speed <= 0.0) return nullptr;
+    auto wind = mWind ? std::make_shared<WindField>(*mWind)
+                      : std::make_shared<WindField>(activeWorldBox(*mSolid), mSettings.wind);
+    // Re-solved, warm-started from the last field, only when snow changed which cells are solid.
+    if (wind->classify(surface) || !wind->solved()) {
+        stats.wind = wind->solve();
+        stats.windSolved = true;
+    }
+    return wind;
+}
+
+openvdb::Vec3d Simulation::landingPoint(const openvdb::Vec3d& start, double radius)
+{
+    FrameStats ignored;
+    mWind = updatedWind(*mSurface, ignored);
+    TraceContext context;
+    context.surface = mSurface.get();
+    context.settings = &mSettings;
+    context.angleOfRepose = angleOfRepose(mSettings.temperature);
+    context.voxelSize = mSurface->voxelSize()[0];
+    context.wind = mWind.get();
+    context.domain.lo = Vec3d(-1e30, -1e30, activeWorldBox(*mSolid).min().z());
+    context.domain.hi = Vec3d(1e30, 1e30, 0.0);
+    Package p;
+    p.position = start;
+    p.volume = 4.0 / 3.0 * M_PI * radius * radius * radius;
+    SurfaceProbe probe(*mSurface);
+    Random random(mSettings.seed);
+    Vec3d velocity = (mWind ? mWind->velocity(start) : Vec3d(0.0)) + Vec3d(0, 0, -mSettings.terminalSpeed);
+    if (!fallUntilContact(p, velocity, context, probe, random)) {
+        throw InvalidInput("a package dropped there never reaches a surface; drop it above the scene");
+    }
+    return p.position;
+}
+
+openvdb::GridPtrVec Simulation::windState() const
+{
+    return mWind ? mWind->exportState() : openvdb::GridPtrVec();
 }
 
 void Simulation::checkGrids() const
@@ -301,15 +353,28 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     run.context.angleOfRepose = angleOfRepose(mSettings.temperature);
     run.context.voxelSize = dx;
 
-    // The patch covers the scene's footprint and sits just above the current snow surface.
+    // On a copy, so a cancel leaves the field of the last complete frame.
+    std::shared_ptr<WindField> wind = updatedWind(*work, run.stats);
+    run.context.wind = wind.get();
+
+    // The patch covers the scene's footprint and sits just above the current snow surface; in wind it
+    // is widened upwind by the drift over the fall height (wind / v_t per metre of fall), so open
+    // ground downwind receives the same snowfall as in still air.
     const openvdb::BBoxd solidBox = activeWorldBox(*mSolid);
     const openvdb::BBoxd surfaceBox = activeWorldBox(*work);
-    const double margin = 2.0 * mSettings.radius;
-    run.context.domain.lo = Vec3d(solidBox.min().x() - margin, solidBox.min().y() - margin, solidBox.min().z());
-    run.context.domain.hi = Vec3d(solidBox.max().x() + margin, solidBox.max().y() + margin, 0.0);
     const double patchZ = surfaceBox.max().z() + dx;
-    const double patchX = solidBox.max().x() - solidBox.min().x();
-    const double patchY = solidBox.max().y() - solidBox.min().y();
+    const Vec3d drift = wind ? wind->globalWind() * ((patchZ - solidBox.min().z()) / mSettings.terminalSpeed)
+                             : Vec3d(0.0);
+    Vec3d patchLo = solidBox.min(), patchHi = solidBox.max();
+    for (int axis = 0; axis < 2; ++axis) {
+        if (drift[axis] > 0.0) patchLo[axis] -= drift[axis];
+        else patchHi[axis] -= drift[axis];
+    }
+    const double patchX = patchHi.x() - patchLo.x();
+    const double patchY = patchHi.y() - patchLo.y();
+    const double margin = 2.0 * mSettings.radius;
+    run.context.domain.lo = Vec3d(patchLo.x() - margin, patchLo.y() - margin, solidBox.min().z());
+    run.context.domain.hi = Vec3d(patchHi.x() + margin, patchHi.y() + margin, 0.0);
 
     const double vPackage = packageVolume(mSettings);
     const double wanted = mSettings.snowfall * patchX * patchY / vPackage + mCarry;
@@ -318,8 +383,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     Random random(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)));
     for (std::int64_t i = 0; i < count; ++i) {
         Package p;
-        p.position = Vec3d(solidBox.min().x() + random.uniform() * patchX,
-                           solidBox.min().y() + random.uniform() * patchY, patchZ);
+        p.position = Vec3d(patchLo.x() + random.uniform() * patchX, patchLo.y() + random.uniform() * patchY, patchZ);
         p.volume = vPackage;
         p.id = mixSeed(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)), std::uint64_t(i));
         run.queue.push_back(p);
@@ -350,6 +414,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     run.stats.timeReinit += stage.lap();
 
     mSurface = work;
+    mWind = wind;
     mFrame += 1;
     mCarry = carry;
     run.stats.timeTotal = total.lap();

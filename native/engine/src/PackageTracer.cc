@@ -39,30 +39,41 @@ Vec3d downhill(const Vec3d& n, Random& random)
     return len > 1e-3 ? t / len : randomTangent(n, random);
 }
 
-/// Wind package: sphere-trace along the drag model's velocity until |phi| <= r. In still air with the
-/// package at terminal speed the velocity stays (0, 0, -v_t); the drag update is kept general.
-bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, SurfaceProbe& probe)
+} // namespace
+
+/// Air velocity at @a p: the solved wind field, or still air.
+static inline Vec3d airAt(const TraceContext& c, const Vec3d& p) { return c.wind ? c.wind->velocity(p) : Vec3d(0.0); }
+
+/// Wind package: first-order steps of the drag model dv/dt = g + (u(x) - v) / tau, tau = v_t / |g|
+/// (drag taken implicitly, so a step longer than tau cannot overshoot), until |phi| <= r.
+bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, SurfaceProbe& probe, Random& random)
 {
     const double r = p.radius();
     const double tau = c.settings->terminalSpeed / kGravity;
-    const Vec3d air(0, 0, 0);
+    // Steps stay under the package radius (and a wind cell) so it follows the air around obstacles.
+    const double maxStep = c.wind ? std::min(r, c.wind->cellSize()) : 1e30;
     while (p.steps < c.settings->maxSteps) {
         ++p.steps;
         const double phi = probe.value(p.position);
         if (phi <= r) return true;
         // No surface lies within phi - r of the sphere: a step that long cannot pass through one.
-        const double step = std::max(phi - r, 0.25 * c.voxelSize);
+        const double step = std::min(std::max(phi - r, 0.25 * c.voxelSize), maxStep);
         const double speed = std::max(velocity.length(), 1e-6);
         const double dt = step / speed;
         p.position += velocity * dt;
-        velocity += (Vec3d(0, 0, -kGravity) + (air - velocity) / tau) * dt;
+        Vec3d air = airAt(c, p.position);
+        if (c.settings->flutter > 0.0) {  // seeded gusts on top of the mean wind
+            air += Vec3d(random.uniform() - 0.5, random.uniform() - 0.5, random.uniform() - 0.5) *
+                   (2.0 * c.settings->flutter);
+        }
+        velocity = (velocity + (Vec3d(0, 0, -kGravity) + air / tau) * dt) / (1.0 + dt / tau);
         if (!c.domain.contains(p.position)) return false;
     }
     return false;
 }
 
 /// Radius of the region a deposit at a site of angle @a theta may raise (see DepositDomain).
-double depositRadius(const Package& p, double theta, const TraceContext& c)
+static double depositRadius(const Package& p, double theta, const TraceContext& c)
 {
     const double r = p.radius();
     if (c.settings->depositDomain == DepositDomain::PackageSphere) return r;
@@ -71,8 +82,6 @@ double depositRadius(const Package& p, double theta, const TraceContext& c)
     const double fit = std::cbrt(p.volume / (M_PI * heightRatio * ShapeFunction::volumeFactor(c.settings->alpha)));
     return std::clamp(fit, r, 2.0 * r);
 }
-
-} // namespace
 
 bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe,
                      Random& random, DepositSite& site)
@@ -114,11 +123,12 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
 {
     TraceOutcome outcome;
     Random random(p.id ^ 0xD1B54A32D192ED03ull);
-    Vec3d velocity(0, 0, -c.settings->terminalSpeed);
+    // Start at terminal speed, carried by the air where it starts.
+    Vec3d velocity = airAt(c, p.position) + Vec3d(0, 0, -c.settings->terminalSpeed);
     const double r = p.radius();
     while (p.steps < c.settings->maxSteps) {
         if (p.kind == PackageKind::Wind) {
-            if (!fallUntilContact(p, velocity, c, probe)) {
+            if (!fallUntilContact(p, velocity, c, probe, random)) {
                 outcome.end = c.domain.contains(p.position) ? TraceOutcome::End::OutOfSteps
                                                             : TraceOutcome::End::LeftDomain;
                 return outcome;
@@ -137,7 +147,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
             if (outcome.reemitted >= kMaxNudges) break;
             p.position = x + n * (r + c.voxelSize);
             p.kind = PackageKind::Wind;
-            velocity = Vec3d(0, 0, -c.settings->terminalSpeed);
+            velocity = airAt(c, p.position) + Vec3d(0, 0, -c.settings->terminalSpeed);
             ++outcome.reemitted;
             continue;
         }

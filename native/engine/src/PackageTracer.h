@@ -6,6 +6,7 @@
 #include "SurfaceProbe.h"
 
 #include "snow/Buildup.h"
+#include "snow/WindField.h"
 
 namespace snow::_internal {
 
@@ -27,7 +28,13 @@ struct TraceContext
     Domain domain;
     double angleOfRepose = 0.0;  ///< degrees
     double voxelSize = 0.0;
+    const WindField* wind = nullptr;  ///< null: still air
 };
+
+/// Follow a wind package until it touches phi_D (|phi| <= r, true) or leaves the domain or runs out
+/// of steps (false); @a velocity is its velocity, updated in place.
+bool fallUntilContact(Package& package, openvdb::Vec3d& velocity, const TraceContext& context,
+                      SurfaceProbe& probe, Random& random);
 
 /// Trace @a package (position, volume and step count are updated in place).
 TraceOutcome tracePackage(Package& package, const TraceContext& context, SurfaceProbe& probe);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "snow/Interrupter.h"
+#include "snow/WindField.h"
 
 #include <openvdb/openvdb.h>
 
@@ -36,6 +37,8 @@ struct BuildupSettings
     double minPackageVolume = 0.0; ///< remainders at or below this are not traced (m^3); 0 = a quarter voxel
     int maxSteps = 5000;           ///< steps a package may take before it counts as lost
     DepositDomain depositDomain = DepositDomain::PackageSphere;
+    WindSettings wind;             ///< speed 0 (the default): still air
+    double flutter = 0.0;          ///< amplitude of seeded random gusts on wind packages (m/s)
 };
 
 /// Throws InvalidInput naming the bad setting and its valid range.
@@ -60,6 +63,8 @@ struct FrameStats
     double timeEmit = 0.0, timeTrace = 0.0, timeDeposit = 0.0, timeReinit = 0.0, timeTotal = 0.0;
     std::int64_t batches = 0;
     std::int64_t reinitVoxels = 0; ///< voxels in the re-initialization masks, summed over batches
+    bool windSolved = false;       ///< the wind was (re-)solved this frame: solid cells changed
+    WindSolveStats wind;           ///< that solve, when there was one
 };
 
 /// The buildup state between frames: phi_S, phi_D, the frame counter and the fractional package
@@ -74,7 +79,8 @@ public:
 
     /// Continue from a saved state (see frame(), emissionCarry()).
     Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr surface,
-               const BuildupSettings& settings, int frame, double emissionCarry);
+               const BuildupSettings& settings, int frame, double emissionCarry,
+               const openvdb::GridPtrVec& windState = {});
 
     /// Emit this frame's snowfall, trace every package until it deposits or is lost, apply deposits
     /// in batches of bufferSize with a masked re-initialization after each, and return the stats.
@@ -88,17 +94,28 @@ public:
     /// phi_D after the last complete frame; never modified afterwards (each frame makes a new grid).
     const openvdb::FloatGrid::Ptr& surface() const { return mSurface; }
 
+    /// The wind field's state (grids wind_x, wind_y, wind_z, wind_p) to save beside the surface, so a
+    /// restored run warm-starts its next wind solve exactly as the original; empty in still air.
+    openvdb::GridPtrVec windState() const;
+
+    /// Where a wind package of @a radius dropped at @a start first touches phi_D (its centre then): the
+    /// tracer's fall alone, for checking the flight model. Solves the wind first if needed.
+    openvdb::Vec3d landingPoint(const openvdb::Vec3d& start, double radius);
+
     /// Half width in voxels that scanConvert() needs for @a radius at @a voxelSize.
     static double requiredHalfWidth(double radius, double voxelSize);
 
 private:
     void checkGrids() const;
+    /// A copy of the wind field, re-classified against @a surface and re-solved if that changed.
+    std::shared_ptr<WindField> updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats) const;
 
     openvdb::FloatGrid::Ptr mSolid;
     openvdb::FloatGrid::Ptr mSurface;
     BuildupSettings mSettings;
     int mFrame = 0;
     double mCarry = 0.0;
+    std::shared_ptr<WindField> mWind;  ///< null in still air
 };
 
 /// Limit TBB's worker threads for all following engine calls; 0 restores the default (all cores).

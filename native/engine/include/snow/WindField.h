@@ -1,0 +1,105 @@
+// Wind (paper section 4): a Stable-Fluids velocity field (Stam 1999) on a staggered grid over a domain
+// that contains the scene, with solid cells where phi_D < 0, solved to a steady state and re-solved,
+// warm-started, when snow changes which cells are solid.
+#pragma once
+
+#include <openvdb/openvdb.h>
+
+#include <cstdint>
+#include <vector>
+
+namespace snow {
+
+/// Settings of the wind solve.
+struct WindSettings
+{
+    double speed = 0.0;          ///< global wind speed (m/s); 0 = still air, no solve
+    double direction = 0.0;      ///< azimuth the wind blows towards, degrees counter-clockwise from +X
+    int resolution = 64;         ///< cells along the domain's longest axis
+    double padding = 0.25;       ///< domain margin around the scene, as a fraction of its longest side
+    double tolerance = 0.01;     ///< steady state: max velocity change per iteration / speed
+    int maxIterations = 30;      ///< advection-projection iterations of the first solve
+    int maxResolveIterations = 8;  ///< of a warm-started re-solve (a wake behind a building never settles)
+};
+
+/// What a solve did.
+struct WindSolveStats
+{
+    int iterations = 0;          ///< advection-projection iterations
+    int pressureIterations = 0;  ///< conjugate-gradient iterations, summed
+    double change = 0.0;         ///< last max velocity change / speed (the steady-state residual)
+    double maxDivergence = 0.0;  ///< max |div u| h / speed over fluid cells after the last projection
+    bool converged = false;
+    double seconds = 0.0;
+    std::int64_t solidCells = 0;
+};
+
+/// The velocity field. Cells on the domain's boundary carry the global wind; outside the domain the
+/// global wind is used; solid faces carry none.
+class WindField
+{
+public:
+    /// A domain around @a sceneBounds (world, metres) padded as @a settings say.
+    WindField(const openvdb::BBoxd& sceneBounds, const WindSettings& settings);
+
+    /// Mark cells whose centre is inside @a surface (phi_D < 0) as solid; returns whether any changed.
+    bool classify(const openvdb::FloatGrid& surface);
+
+    /// Iterate semi-Lagrangian advection and pressure projection from the current field (a warm start
+    /// after the first solve) until the change per iteration falls below the tolerance.
+    WindSolveStats solve();
+
+    /// Air velocity at a world point (m/s): trilinear in the staggered components.
+    openvdb::Vec3d velocity(const openvdb::Vec3d& p) const;
+
+    /// The global wind vector.
+    const openvdb::Vec3d& globalWind() const { return mWind; }
+    /// Cell size (m) and counts.
+    double cellSize() const { return mH; }
+    openvdb::Coord dims() const { return openvdb::Coord(mN[0], mN[1], mN[2]); }
+    const openvdb::Vec3d& origin() const { return mOrigin; }
+    /// Velocity component @a axis on face (i, j, k) (face i lies between cells i-1 and i on that axis).
+    float face(int axis, int i, int j, int k) const { return mFace[axis][faceIndex(axis, i, j, k)]; }
+    bool isSolid(int i, int j, int k) const { return mCell[cellIndex(i, j, k)] == Cell::Solid; }
+    /// Max |div u| h / speed over the free fluid cells.
+    double maxDivergence() const;
+
+    /// The staggered components and pressure as grids named wind_x, wind_y, wind_z, wind_p (index
+    /// space of this field), for saving a run's state.
+    openvdb::GridPtrVec exportState() const;
+    /// Load what exportState() wrote; throws InvalidInput when it does not fit this field.
+    void importState(const openvdb::GridPtrVec& grids);
+    /// True once solve() ran (or a solved state was imported).
+    bool solved() const { return mSolved; }
+
+private:
+    enum class Cell : std::uint8_t { Fluid, Boundary, Solid };
+    static constexpr const char* kStateNames[5] = {"wind_x", "wind_y", "wind_z", "wind_p", "wind_solid"};
+
+    std::size_t cellIndex(int i, int j, int k) const { return (std::size_t(k) * mN[1] + j) * mN[0] + i; }
+    std::size_t faceIndex(int axis, int i, int j, int k) const
+    {
+        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1);
+        return (std::size_t(k) * ny + j) * nx + i;
+    }
+    Cell cell(int i, int j, int k) const;
+    bool faceIsFree(int axis, int i, int j, int k) const;
+    bool insideSolid(int axis, int i, int j, int k) const;
+    void resetFixedFaces();
+    double component(int axis, const openvdb::Vec3d& p) const;
+    void advect(double dt);
+    int project();
+    double divergence(int i, int j, int k) const;
+
+    WindSettings mSettings;
+    openvdb::Vec3d mWind;
+    openvdb::Vec3d mOrigin;
+    double mH = 1.0;
+    int mN[3] = {1, 1, 1};
+    std::vector<Cell> mCell;
+    std::vector<float> mFace[3];
+    std::vector<float> mPressure;
+    bool mSolved = false;
+};
+
+} // namespace snow

@@ -1,0 +1,403 @@
+#include "snow/WindField.h"
+
+#include "snow/Error.h"
+#include "snow/Measure.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+
+namespace snow {
+
+namespace {
+
+using openvdb::Vec3d;
+
+/// Sum over [0, n) that does not depend on the number of threads (fixed split points).
+template<typename F>
+double deterministicSum(std::size_t n, F&& term)
+{
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<std::size_t>(0, n, 4096), 0.0,
+        [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) acc += term(i);
+            return acc;
+        },
+        [](double a, double b) { return a + b; });
+}
+
+template<typename F>
+double parallelMax(std::size_t n, F&& term)
+{
+    return tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, 4096), 0.0,
+        [&](const tbb::blocked_range<std::size_t>& r, double acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) acc = std::max(acc, term(i));
+            return acc;
+        },
+        [](double a, double b) { return std::max(a, b); });  // max is order-independent: deterministic
+}
+
+} // namespace
+
+WindField::WindField(const openvdb::BBoxd& scene, const WindSettings& settings) : mSettings(settings)
+{
+    if (!std::isfinite(settings.speed) || settings.speed < 0.0 || settings.speed > 100.0) {
+        throw InvalidInput("wind speed " + std::to_string(settings.speed) + " m/s is out of range; use 0 to 100");
+    }
+    if (settings.resolution < 8 || settings.resolution > 512) {
+        throw InvalidInput("wind resolution " + std::to_string(settings.resolution) +
+                           " is out of range; use 8 to 512 cells along the longest axis");
+    }
+    if (!std::isfinite(settings.padding) || settings.padding < 0.0 || settings.padding > 4.0) {
+        throw InvalidInput("wind padding must lie in [0, 4] (fraction of the scene's size)");
+    }
+    const double a = settings.direction * M_PI / 180.0;
+    mWind = Vec3d(std::cos(a), std::sin(a), 0.0) * settings.speed;
+    const Vec3d extent = scene.extents();
+    const double longest = std::max({extent[0], extent[1], extent[2], 1e-6});
+    const Vec3d pad(settings.padding * longest);
+    mOrigin = scene.min() - pad;
+    const Vec3d size = extent + 2.0 * pad;
+    mH = (longest + 2.0 * pad[0]) / settings.resolution;
+    for (int axis = 0; axis < 3; ++axis) mN[axis] = std::max(3, int(std::ceil(size[axis] / mH)));
+    mCell.assign(std::size_t(mN[0]) * mN[1] * mN[2], Cell::Fluid);
+    for (int k = 0; k < mN[2]; ++k)
+        for (int j = 0; j < mN[1]; ++j)
+            for (int i = 0; i < mN[0]; ++i)
+                if (i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1)
+                    mCell[cellIndex(i, j, k)] = Cell::Boundary;
+    for (int axis = 0; axis < 3; ++axis) {
+        const std::size_t n = std::size_t(mN[0] + (axis == 0)) * (mN[1] + (axis == 1)) * (mN[2] + (axis == 2));
+        mFace[axis].assign(n, float(mWind[axis]));
+    }
+    mPressure.assign(mCell.size(), 0.0f);
+}
+
+WindField::Cell WindField::cell(int i, int j, int k) const { return mCell[cellIndex(i, j, k)]; }
+
+bool WindField::classify(const openvdb::FloatGrid& surface)
+{
+    std::vector<Vec3d> centres;
+    std::vector<std::size_t> indices;
+    for (int k = 0; k < mN[2]; ++k)
+        for (int j = 0; j < mN[1]; ++j)
+            for (int i = 0; i < mN[0]; ++i) {
+                centres.push_back(mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH);
+                indices.push_back(cellIndex(i, j, k));
+            }
+    std::vector<float> phi(centres.size());
+    sampleWorld(surface, centres.data(), centres.size(), phi.data());
+    bool changed = false;
+    for (std::size_t n = 0; n < indices.size(); ++n) {
+        const std::size_t c = indices[n];
+        const int i = int(c % mN[0]), j = int((c / mN[0]) % mN[1]), k = int(c / (std::size_t(mN[0]) * mN[1]));
+        const bool edge = i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1;
+        const Cell next = phi[n] < 0.0f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
+        if (next != mCell[c]) {
+            changed = true;
+            mCell[c] = next;
+        }
+    }
+    return changed;
+}
+
+bool WindField::faceIsFree(int axis, int i, int j, int k) const
+{
+    const int ijk[3] = {i, j, k};
+    if (ijk[axis] == 0 || ijk[axis] == mN[axis]) return false;  // on the domain's outer boundary
+    int lo[3] = {i, j, k};
+    lo[axis] -= 1;
+    const Cell a = cell(lo[0], lo[1], lo[2]), b = cell(i, j, k);
+    if (a == Cell::Solid || b == Cell::Solid) return false;
+    return !(a == Cell::Boundary && b == Cell::Boundary);
+}
+
+void WindField::resetFixedFaces()
+{
+    for (int axis = 0; axis < 3; ++axis) {
+        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1), nz = mN[2] + (axis == 2);
+        tbb::parallel_for(0, nz, [&](int k) {
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) {
+                    if (faceIsFree(axis, i, j, k)) continue;
+                    int lo[3] = {i, j, k};
+                    lo[axis] -= 1;
+                    const int ijk[3] = {i, j, k};
+                    const bool touchesSolid =
+                        (ijk[axis] < mN[axis] && cell(i, j, k) == Cell::Solid) ||
+                        (lo[axis] >= 0 && cell(lo[0], lo[1], lo[2]) == Cell::Solid);
+                    mFace[axis][faceIndex(axis, i, j, k)] = touchesSolid ? 0.0f : float(mWind[axis]);
+                }
+        });
+    }
+}
+
+double WindField::component(int axis, const Vec3d& p) const
+{
+    Vec3d g = (p - mOrigin) / mH;
+    for (int a = 0; a < 3; ++a) {
+        if (g[a] < 0.0 || g[a] > mN[a]) return mWind[axis];  // outside the domain: the global wind
+        if (a != axis) g[a] -= 0.5;
+    }
+    const int n[3] = {mN[0] + (axis == 0), mN[1] + (axis == 1), mN[2] + (axis == 2)};
+    int i0[3];
+    double t[3];
+    for (int a = 0; a < 3; ++a) {
+        const double c = std::clamp(g[a], 0.0, double(n[a] - 1));
+        i0[a] = std::min(int(c), n[a] - 2);
+        t[a] = c - i0[a];
+    }
+    // Faces inside a solid (between two solid cells) carry nothing meaningful: leaving them out keeps
+    // the air sliding along a wall (free slip) instead of slowing to zero a cell away from it.
+    const std::vector<float>& f = mFace[axis];
+    double sum = 0.0, weights = 0.0;
+    for (int corner = 0; corner < 8; ++corner) {
+        const int d[3] = {corner & 1, (corner >> 1) & 1, (corner >> 2) & 1};
+        const int i = i0[0] + d[0], j = i0[1] + d[1], k = i0[2] + d[2];
+        if (insideSolid(axis, i, j, k)) continue;
+        const double w = (d[0] ? t[0] : 1 - t[0]) * (d[1] ? t[1] : 1 - t[1]) * (d[2] ? t[2] : 1 - t[2]);
+        sum += w * f[faceIndex(axis, i, j, k)];
+        weights += w;
+    }
+    return weights > 1e-12 ? sum / weights : 0.0;
+}
+
+bool WindField::insideSolid(int axis, int i, int j, int k) const
+{
+    const int ijk[3] = {i, j, k};
+    int lo[3] = {i, j, k};
+    lo[axis] -= 1;
+    const bool hiSolid = ijk[axis] >= mN[axis] || cell(i, j, k) == Cell::Solid;
+    const bool loSolid = lo[axis] < 0 || cell(lo[0], lo[1], lo[2]) == Cell::Solid;
+    return hiSolid && loSolid && (ijk[axis] < mN[axis] || lo[axis] >= 0);
+}
+
+Vec3d WindField::velocity(const Vec3d& p) const
+{
+    return Vec3d(component(0, p), component(1, p), component(2, p));
+}
+
+void WindField::advect(double dt)
+{
+    std::vector<float> next[3] = {mFace[0], mFace[1], mFace[2]};
+    for (int axis = 0; axis < 3; ++axis) {
+        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1), nz = mN[2] + (axis == 2);
+        tbb::parallel_for(0, nz, [&](int k) {
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) {
+                    if (!faceIsFree(axis, i, j, k)) continue;
+                    Vec3d x = mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH;
+                    x[axis] -= 0.5 * mH;
+                    const Vec3d back = x - velocity(x) * dt;  // semi-Lagrangian: where this air came from
+                    next[axis][faceIndex(axis, i, j, k)] = float(component(axis, back));
+                }
+        });
+    }
+    for (int axis = 0; axis < 3; ++axis) mFace[axis].swap(next[axis]);
+}
+
+double WindField::divergence(int i, int j, int k) const
+{
+    return double(mFace[0][faceIndex(0, i + 1, j, k)]) - mFace[0][faceIndex(0, i, j, k)] +
+           double(mFace[1][faceIndex(1, i, j + 1, k)]) - mFace[1][faceIndex(1, i, j, k)] +
+           double(mFace[2][faceIndex(2, i, j, k + 1)]) - mFace[2][faceIndex(2, i, j, k)];
+}
+
+int WindField::project()
+{
+    // Unknowns: the free fluid cells. Boundary cells hold p = 0 (open to the global wind), solid faces
+    // carry no flow (their terms drop out: a Neumann condition). Solve A p = -div with A the
+    // 7-point Laplacian, by conjugate gradients with a Jacobi preconditioner.
+    std::vector<std::size_t> unknown;
+    std::vector<int> slot(mCell.size(), -1);
+    for (int k = 1; k < mN[2] - 1; ++k)
+        for (int j = 1; j < mN[1] - 1; ++j)
+            for (int i = 1; i < mN[0] - 1; ++i)
+                if (cell(i, j, k) == Cell::Fluid) {
+                    slot[cellIndex(i, j, k)] = int(unknown.size());
+                    unknown.push_back(cellIndex(i, j, k));
+                }
+    const std::size_t n = unknown.size();
+    if (n == 0) return 0;
+    const std::ptrdiff_t stride[3] = {1, mN[0], std::ptrdiff_t(mN[0]) * mN[1]};
+    std::vector<float> diag(n);
+    std::vector<double> b(n), x(n), r(n), z(n), p(n), q(n);
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) {
+        const std::size_t c = unknown[u];
+        const int i = int(c % mN[0]), j = int((c / mN[0]) % mN[1]), k = int(c / (std::size_t(mN[0]) * mN[1]));
+        int count = 0;
+        for (int axis = 0; axis < 3; ++axis)
+            for (int s : {-1, 1})
+                count += mCell[std::size_t(std::ptrdiff_t(c) + s * stride[axis])] != Cell::Solid;
+        diag[u] = float(std::max(count, 1));
+        b[u] = -divergence(i, j, k);
+        x[u] = mPressure[c];
+    });
+    auto apply = [&](const std::vector<double>& v, std::vector<double>& out) {
+        tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) {
+            const std::size_t c = unknown[u];
+            double s = diag[u] * v[u];
+            for (int axis = 0; axis < 3; ++axis)
+                for (int d : {-1, 1}) {
+                    const int nb = slot[std::size_t(std::ptrdiff_t(c) + d * stride[axis])];
+                    if (nb >= 0) s -= v[std::size_t(nb)];
+                }
+            out[u] = s;
+        });
+    };
+    apply(x, q);
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { r[u] = b[u] - q[u]; z[u] = r[u] / diag[u]; p[u] = z[u]; });
+    const double bnorm = std::sqrt(deterministicSum(n, [&](std::size_t u) { return b[u] * b[u]; }));
+    const double target = std::max(1e-5 * bnorm, 1e-9 * mSettings.speed);
+    double rz = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
+    int it = 0;
+    for (; it < 1000; ++it) {
+        if (std::sqrt(deterministicSum(n, [&](std::size_t u) { return r[u] * r[u]; })) <= target) break;
+        apply(p, q);
+        const double alpha = rz / deterministicSum(n, [&](std::size_t u) { return p[u] * q[u]; });
+        tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) {
+            x[u] += alpha * p[u];
+            r[u] -= alpha * q[u];
+            z[u] = r[u] / diag[u];
+        });
+        const double rzNext = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
+        const double beta = rzNext / rz;
+        rz = rzNext;
+        tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { p[u] = z[u] + beta * p[u]; });
+    }
+    std::fill(mPressure.begin(), mPressure.end(), 0.0f);
+    for (std::size_t u = 0; u < n; ++u) mPressure[unknown[u]] = float(x[u]);
+
+    // u -= grad p on every free face (boundary and solid cells read p = 0; solid faces are not free).
+    for (int axis = 0; axis < 3; ++axis) {
+        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1), nz = mN[2] + (axis == 2);
+        tbb::parallel_for(0, nz, [&](int k) {
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) {
+                    if (!faceIsFree(axis, i, j, k)) continue;
+                    int lo[3] = {i, j, k};
+                    lo[axis] -= 1;
+                    const double gradient = double(mPressure[cellIndex(i, j, k)]) -
+                                            mPressure[cellIndex(lo[0], lo[1], lo[2])];
+                    mFace[axis][faceIndex(axis, i, j, k)] -= float(gradient);
+                }
+        });
+    }
+    return it;
+}
+
+double WindField::maxDivergence() const
+{
+    if (mSettings.speed <= 0.0) return 0.0;
+    return parallelMax(mCell.size(), [&](std::size_t c) {
+        if (mCell[c] != Cell::Fluid) return 0.0;
+        const int i = int(c % mN[0]), j = int((c / mN[0]) % mN[1]), k = int(c / (std::size_t(mN[0]) * mN[1]));
+        return std::abs(divergence(i, j, k));
+    }) / mSettings.speed;
+}
+
+WindSolveStats WindField::solve()
+{
+    const auto start = std::chrono::steady_clock::now();
+    WindSolveStats stats;
+    resetFixedFaces();
+    if (mSettings.speed > 0.0) {
+        stats.pressureIterations += project();  // first: potential flow around the solids, a good guess
+        const int iterations = mSolved ? mSettings.maxResolveIterations : mSettings.maxIterations;
+        for (int it = 0; it < iterations; ++it) {
+            const std::vector<float> before[3] = {mFace[0], mFace[1], mFace[2]};
+            double fastest = mSettings.speed;
+            for (int axis = 0; axis < 3; ++axis) {
+                fastest = std::max(fastest, parallelMax(mFace[axis].size(),
+                    [&](std::size_t f) { return std::abs(double(mFace[axis][f])); }));
+            }
+            advect(mH / fastest);  // one cell per step at the fastest speed
+            resetFixedFaces();
+            stats.pressureIterations += project();
+            double change = 0.0;
+            for (int axis = 0; axis < 3; ++axis) {
+                change = std::max(change, parallelMax(mFace[axis].size(), [&](std::size_t f) {
+                    return std::abs(double(mFace[axis][f]) - before[axis][f]);
+                }));
+            }
+            stats.iterations = it + 1;
+            stats.change = change / mSettings.speed;
+            if (stats.change < mSettings.tolerance) {
+                stats.converged = true;
+                break;
+            }
+        }
+    } else {
+        stats.converged = true;
+    }
+    mSolved = true;
+    stats.maxDivergence = maxDivergence();
+    stats.solidCells = std::count(mCell.begin(), mCell.end(), Cell::Solid);
+    stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return stats;
+}
+
+openvdb::GridPtrVec WindField::exportState() const
+{
+    openvdb::GridPtrVec grids;
+    auto dense = [&](const char* name, int nx, int ny, int nz, auto&& value) {
+        auto grid = openvdb::FloatGrid::create(0.0f);
+        grid->setName(name);
+        auto xform = openvdb::math::Transform::createLinearTransform(mH);
+        xform->postTranslate(mOrigin);
+        grid->setTransform(xform);
+        auto acc = grid->getAccessor();
+        for (int k = 0; k < nz; ++k)
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) acc.setValueOn(openvdb::Coord(i, j, k), value(i, j, k));
+        grids.push_back(grid);
+    };
+    for (int axis = 0; axis < 3; ++axis) {
+        dense(kStateNames[axis], mN[0] + (axis == 0), mN[1] + (axis == 1), mN[2] + (axis == 2),
+              [&](int i, int j, int k) { return mFace[axis][faceIndex(axis, i, j, k)]; });
+    }
+    dense(kStateNames[3], mN[0], mN[1], mN[2], [&](int i, int j, int k) { return mPressure[cellIndex(i, j, k)]; });
+    dense(kStateNames[4], mN[0], mN[1], mN[2],
+          [&](int i, int j, int k) { return cell(i, j, k) == Cell::Solid ? 1.0f : 0.0f; });
+    return grids;
+}
+
+void WindField::importState(const openvdb::GridPtrVec& grids)
+{
+    auto find = [&](const char* name) -> openvdb::FloatGrid::ConstPtr {
+        for (const auto& g : grids) {
+            if (g && g->getName() == name) return openvdb::gridConstPtrCast<openvdb::FloatGrid>(g);
+        }
+        throw InvalidInput(std::string("the saved wind state has no grid '") + name + "'; re-bake from the start");
+    };
+    auto load = [&](const char* name, int nx, int ny, int nz, auto&& store) {
+        const auto grid = find(name);
+        const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
+        if (box.min() != openvdb::Coord(0) || box.max() != openvdb::Coord(nx - 1, ny - 1, nz - 1)) {
+            throw InvalidInput(std::string("the saved wind grid '") + name + "' does not fit this wind "
+                               "domain (settings changed?); re-bake from the start");
+        }
+        auto acc = grid->getConstAccessor();
+        for (int k = 0; k < nz; ++k)
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) store(i, j, k, acc.getValue(openvdb::Coord(i, j, k)));
+    };
+    for (int axis = 0; axis < 3; ++axis) {
+        load(kStateNames[axis], mN[0] + (axis == 0), mN[1] + (axis == 1), mN[2] + (axis == 2),
+             [&](int i, int j, int k, float v) { mFace[axis][faceIndex(axis, i, j, k)] = v; });
+    }
+    load(kStateNames[3], mN[0], mN[1], mN[2], [&](int i, int j, int k, float v) { mPressure[cellIndex(i, j, k)] = v; });
+    load(kStateNames[4], mN[0], mN[1], mN[2], [&](int i, int j, int k, float v) {
+        const bool edge = i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1;
+        mCell[cellIndex(i, j, k)] = v > 0.5f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
+    });
+    mSolved = true;
+}
+
+} // namespace snow

@@ -75,3 +75,110 @@ def test_package_in_uniform_wind_lands_displaced_by_the_drift():
         drift = speed * (start_z - z) / vt
         print(f"wind {speed} m/s: landed at x = {x:.3f} m, expected {drift:.3f} m")
         assert x == pytest.approx(drift, abs=dx) and abs(y) < 1e-6 and z == pytest.approx(r, abs=0.25 * dx)
+
+
+def test_zero_wind_reproduces_still_air_exactly():
+    ground = slab((-0.5, -0.5, -0.2), (0.5, 0.5, 0.0), "ground")
+    solid = snowbuild.scan_convert([ground], 0.025, half_width=4)
+    runs = []
+    for s in (settings(radius=0.05, snowfall=0.03, seed=2),
+              settings(radius=0.05, snowfall=0.03, seed=2, wind_speed=0.0, wind_direction=45.0)):
+        sim = snowbuild.Simulation(solid, s)
+        stats = sim.run_frame()
+        assert stats["wind_solved"] is False
+        runs.append(sim.surface)
+    pts = np.random.default_rng(4).uniform([-0.6, -0.6, -0.1], [0.6, 0.6, 0.3], size=(10000, 3))
+    assert np.array_equal(runs[0].sample(pts), runs[1].sample(pts))
+
+
+def small_windy_scene():
+    ground = slab((-1.0, -1.0, -0.2), (1.0, 1.0, 0.0), "ground")
+    block = slab((-0.2, -0.2, 0.0), (0.2, 0.2, 0.4), "block")
+    solid = snowbuild.scan_convert([ground, block], 0.04, half_width=5)
+    return solid, settings(radius=0.06, snowfall=0.03, seed=8, wind_speed=1.0, wind_direction=20.0,
+                           wind_resolution=20, flutter=0.1, buffer_size=32)
+
+
+def test_wind_is_deterministic_across_thread_counts():
+    surfaces = []
+    for threads in (1, 2):
+        snowbuild.set_thread_count(threads)
+        try:
+            solid, s = small_windy_scene()
+            sim = snowbuild.Simulation(solid, s)
+            stats = [sim.run_frame() for _ in range(2)]
+        finally:
+            snowbuild.set_thread_count(0)
+        assert stats[0]["wind_solved"] is True
+        surfaces.append(sim.surface)
+    pts = np.random.default_rng(5).uniform([-1.1, -1.1, -0.1], [1.1, 1.1, 0.6], size=(20000, 3))
+    assert np.array_equal(surfaces[0].sample(pts), surfaces[1].sample(pts))
+
+
+def test_wind_resume_equals_an_uninterrupted_run(tmp_path):
+    from snowbuild.bake import Bake
+    solid, s = small_windy_scene()
+    meshes = [slab((-1.0, -1.0, -0.2), (1.0, 1.0, 0.0), "ground"), slab((-0.2, -0.2, 0.0), (0.2, 0.2, 0.4), "block")]
+    values = dict(s.to_dict(), voxel_size=0.04, frames=3)
+    Bake(meshes, values, tmp_path / "straight").run(1, 3)
+    Bake(meshes, values, tmp_path / "resumed").run(1, 1)
+    Bake(meshes, values, tmp_path / "resumed").run(1, 3)
+    assert (tmp_path / "resumed" / "snow_0001.wind.vdb").exists()
+    a = snowbuild.read_vdb(str(tmp_path / "straight" / "snow_0003.vdb"))[0]["surface"]
+    b = snowbuild.read_vdb(str(tmp_path / "resumed" / "snow_0003.vdb"))[0]["surface"]
+    pts = np.random.default_rng(6).uniform([-1.1, -1.1, -0.1], [1.1, 1.1, 0.6], size=(20000, 3))
+    assert a.active_voxel_count == b.active_voxel_count
+    assert np.array_equal(a.sample(pts), b.sample(pts))
+
+
+# ---- the paper's Figure 12: three buildings on a 10 x 10 m plane --------------------------------------
+
+BUILDINGS = [((-3.5, -3.0, 0.0), (-1.5, -1.0, 2.0)), ((-0.5, 0.5, 0.0), (1.5, 3.0, 1.5)), ((2.0, -3.0, 0.0), (3.0, -1.5, 2.5))]
+
+
+def figure12(wind_speed, frames=4):
+    meshes = [slab((-5, -5, -0.3), (5, 5, 0), "plane")] + [slab(lo, hi, f"building{i}") for i, (lo, hi) in enumerate(BUILDINGS)]
+    s = settings(radius=0.1, temperature=-3.0, snowfall=0.03, seed=12, wind_speed=wind_speed, wind_resolution=64)
+    dx = 10.0 / 128
+    solid = snowbuild.scan_convert(meshes, dx, half_width=snowbuild.required_half_width(0.1, dx))
+    sim = snowbuild.Simulation(solid, s)
+    stats = [sim.run_frame() for _ in range(frames)]
+    xs = np.arange(-4.95, 5.0, 0.1)
+    depth = snow_depth(sim, xs)
+    return sim, stats, xs, depth
+
+
+def snow_depth(sim, xs):
+    from snowbuild.analysis import snow_depth_map
+    return snow_depth_map(sim.surface, sim.solid, xs, xs, (-0.1, 3.5), 0.01)
+
+
+def side_means(depth, xs, building, width=1.0):
+    (x0, y0, _), (x1, y1, _) = building
+    rows = (xs > y0) & (xs < y1)
+    windward = depth[np.ix_(rows, (xs > x0 - width) & (xs < x0 - 0.1))].mean()
+    leeward = depth[np.ix_(rows, (xs > x1 + 0.1) & (xs < x1 + width))].mean()
+    return windward, leeward
+
+
+@pytest.mark.slow
+def test_figure12_wind_makes_the_snow_on_the_ground_non_uniform():
+    import os
+    from snowbuild.images import write_depth_png
+    out = os.environ.get("SNOWBUILD_PICTURES", os.path.join(os.path.dirname(__file__), "..", "out", "pictures"))
+    os.makedirs(out, exist_ok=True)
+    ratios = {}
+    for speed in (0.0, 1.0):
+        sim, stats, xs, depth = figure12(speed)
+        write_depth_png(os.path.join(out, f"figure12_wind_{speed:g}.png"), depth, vmax=0.25, scale=4)
+        sides = [side_means(depth, xs, b) for b in BUILDINGS]
+        ratios[speed] = [w / max(l, 1e-6) for w, l in sides]
+        solved = [s["wind_solved"] for s in stats]
+        print(f"Figure 12, wind {speed} m/s: windward/leeward mean depth per building "
+              + ", ".join(f"{w:.3f}/{l:.3f} m = {w / max(l, 1e-6):.2f}" for w, l in sides)
+              + f"; wind re-solved in frames {[i + 1 for i, x in enumerate(solved) if x]}"
+              + f"; {sum(s['time_total'] for s in stats):.1f} s")
+    assert all(abs(r - 1.0) < 0.15 for r in ratios[0.0])  # still air: both sides alike
+    # Wind: more on the windward side of every building than in still air (the lee is in the snow
+    # shadow of the roof, which catches what the wind would have carried there).
+    assert all(wind - still > 0.15 for wind, still in zip(ratios[1.0], ratios[0.0]))

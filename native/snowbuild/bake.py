@@ -50,7 +50,7 @@ __all__ = [
 
 FORMAT = "snowbuild-frame"
 FORMAT_VERSION = 1
-_OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json)(\.tmp\d+)?$")
+_OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json|wind\.vdb)(\.tmp\d+)?$")
 # Settings that say which frames to bake, not what a frame holds: not compared on resume.
 _NOT_COMPARED = ("frames",)
 
@@ -280,6 +280,11 @@ class Bake:
                 meta[f"stat_{k}"] = v
         for k, v in timings.items():
             meta[f"time_{k}"] = float(v)
+        # The wind field's state goes in a file of its own, so Blender's Volume object shows the snow
+        # grids alone; a resumed bake warm-starts its next wind solve from it exactly as this one would.
+        wind = sim.wind_state() if hasattr(sim, "wind_state") else []
+        if wind:
+            _core.write_vdb(frame_path(self.directory, frame, "wind.vdb"), wind, {"frame": int(frame)})
         _core.write_vdb(frame_path(self.directory, frame, "vdb"), [surface, solid, snow], meta)
         timings = dict(timings, write_seconds=time.perf_counter() - t0)
         _write_json_atomic(frame_path(self.directory, frame, "json"), {
@@ -326,7 +331,12 @@ class Bake:
                     raise CacheMismatch(f"{frame_path(self.directory, k, 'vdb')} has no grid "
                                         f"{', '.join(missing)}; free this cache and bake again")
                 carry = float(frames[k].get("emission_carry", 0.0))
-                sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry)
+                wind_path = frame_path(self.directory, k, "wind.vdb")
+                wind = list(_core.read_vdb(wind_path)[0].values()) if os.path.exists(wind_path) else []
+                if settings.wind_speed > 0 and not wind:
+                    raise CacheMismatch(f"{wind_path} is missing, so the wind cannot resume exactly; free this "
+                                        f"cache and bake again")
+                sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind)
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
             else:
                 frame = 0

@@ -118,6 +118,13 @@ class BuildupSettings:
     min_package_volume: float  # remainders below this are not traced (m^3); 0 = a quarter voxel
     max_steps: int  # steps a package may take before it counts as lost
     deposit_domain: str  # "package_sphere" (the paper, default) or "fit_volume" (see Buildup.h)
+    wind_speed: float  # global wind (m/s); 0 = still air, no wind solve
+    wind_direction: float  # azimuth the wind blows towards, degrees counter-clockwise from +X
+    wind_resolution: int  # fluid cells along the wind domain's longest axis
+    wind_padding: float  # wind-domain margin, as a fraction of the scene's longest side
+    wind_tolerance: float  # steady state: max velocity change per iteration / wind speed
+    wind_max_iterations: int  # advection-projection iterations of the first solve
+    flutter: float  # amplitude of seeded random gusts on falling packages (m/s)
     def __init__(self) -> None: ...
     def to_dict(self) -> dict[str, float | int]: ...
 
@@ -126,7 +133,11 @@ class Simulation:
     def __init__(self, solid: LevelSet, settings: BuildupSettings) -> None: ...
     @staticmethod
     def restore(solid: LevelSet, surface: LevelSet, settings: BuildupSettings, frame: int,
-                emission_carry: float) -> "Simulation": ...
+                emission_carry: float, wind_state: list[LevelSet] = ...) -> "Simulation": ...
+    def wind_state(self) -> list[LevelSet]:
+        """Grids wind_x, wind_y, wind_z, wind_p, wind_solid to save with a frame (empty in still air)."""
+    def landing_point(self, start: tuple[float, float, float], radius: float) -> tuple[float, float, float]:
+        """Where a wind package dropped at start first touches phi_D (its centre): the flight model alone."""
     @property
     def frame(self) -> int: ...  # frames completed so far
     @property
@@ -144,6 +155,20 @@ class Simulation:
 
 def required_half_width(radius: float, voxel_size: float) -> float:
     """Narrow-band half width (voxels) the collision test |phi| <= r needs: max(3, ceil(r / dx) + 2)."""
+
+class WindField:
+    """A Stable-Fluids wind field (staggered grid) around a scene; solid where phi_D < 0."""
+    def __init__(self, surface: LevelSet, settings: BuildupSettings) -> None: ...
+    def solve(self) -> dict[str, float | int | bool]: ...
+    def velocity(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
+    @property
+    def cell_size(self) -> float: ...
+    @property
+    def dims(self) -> tuple[int, int, int]: ...
+    @property
+    def origin(self) -> tuple[float, float, float]: ...
+    def max_divergence(self) -> float: ...
+    def solid_face_flux(self) -> float: ...
 
 def set_thread_count(n: int) -> None:
     """Limit TBB to n threads for the following calls (0 = all cores)."""

@@ -31,6 +31,19 @@ double deterministicSum(std::size_t n, F&& term)
         [](double a, double b) { return a + b; });
 }
 
+/// Call body(axis, i, j, k) for every face of a grid of n cells, in parallel over slices.
+template<typename F>
+void forEachFace(const int n[3], F&& body)
+{
+    for (int axis = 0; axis < 3; ++axis) {
+        const int nx = n[0] + (axis == 0), ny = n[1] + (axis == 1), nz = n[2] + (axis == 2);
+        tbb::parallel_for(0, nz, [&](int k) {
+            for (int j = 0; j < ny; ++j)
+                for (int i = 0; i < nx; ++i) body(axis, i, j, k);
+        });
+    }
+}
+
 template<typename F>
 double parallelMax(std::size_t n, F&& term)
 {
@@ -120,22 +133,15 @@ bool WindField::faceIsFree(int axis, int i, int j, int k) const
 
 void WindField::resetFixedFaces()
 {
-    for (int axis = 0; axis < 3; ++axis) {
-        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1), nz = mN[2] + (axis == 2);
-        tbb::parallel_for(0, nz, [&](int k) {
-            for (int j = 0; j < ny; ++j)
-                for (int i = 0; i < nx; ++i) {
-                    if (faceIsFree(axis, i, j, k)) continue;
-                    int lo[3] = {i, j, k};
-                    lo[axis] -= 1;
-                    const int ijk[3] = {i, j, k};
-                    const bool touchesSolid =
-                        (ijk[axis] < mN[axis] && cell(i, j, k) == Cell::Solid) ||
-                        (lo[axis] >= 0 && cell(lo[0], lo[1], lo[2]) == Cell::Solid);
-                    mFace[axis][faceIndex(axis, i, j, k)] = touchesSolid ? 0.0f : float(mWind[axis]);
-                }
-        });
-    }
+    forEachFace(mN, [&](int axis, int i, int j, int k) {
+        if (faceIsFree(axis, i, j, k)) return;
+        int lo[3] = {i, j, k};
+        lo[axis] -= 1;
+        const int ijk[3] = {i, j, k};
+        const bool touchesSolid = (ijk[axis] < mN[axis] && cell(i, j, k) == Cell::Solid) ||
+                                  (lo[axis] >= 0 && cell(lo[0], lo[1], lo[2]) == Cell::Solid);
+        mFace[axis][faceIndex(axis, i, j, k)] = touchesSolid ? 0.0f : float(mWind[axis]);
+    });
 }
 
 double WindField::component(int axis, const Vec3d& p) const
@@ -186,19 +192,13 @@ Vec3d WindField::velocity(const Vec3d& p) const
 void WindField::advect(double dt)
 {
     std::vector<float> next[3] = {mFace[0], mFace[1], mFace[2]};
-    for (int axis = 0; axis < 3; ++axis) {
-        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1), nz = mN[2] + (axis == 2);
-        tbb::parallel_for(0, nz, [&](int k) {
-            for (int j = 0; j < ny; ++j)
-                for (int i = 0; i < nx; ++i) {
-                    if (!faceIsFree(axis, i, j, k)) continue;
-                    Vec3d x = mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH;
-                    x[axis] -= 0.5 * mH;
-                    const Vec3d back = x - velocity(x) * dt;  // semi-Lagrangian: where this air came from
-                    next[axis][faceIndex(axis, i, j, k)] = float(component(axis, back));
-                }
-        });
-    }
+    forEachFace(mN, [&](int axis, int i, int j, int k) {
+        if (!faceIsFree(axis, i, j, k)) return;
+        Vec3d x = mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH;
+        x[axis] -= 0.5 * mH;
+        const Vec3d back = x - velocity(x) * dt;  // semi-Lagrangian: where this air came from
+        next[axis][faceIndex(axis, i, j, k)] = float(component(axis, back));
+    });
     for (int axis = 0; axis < 3; ++axis) mFace[axis].swap(next[axis]);
 }
 
@@ -275,20 +275,13 @@ int WindField::project()
     for (std::size_t u = 0; u < n; ++u) mPressure[unknown[u]] = float(x[u]);
 
     // u -= grad p on every free face (boundary and solid cells read p = 0; solid faces are not free).
-    for (int axis = 0; axis < 3; ++axis) {
-        const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1), nz = mN[2] + (axis == 2);
-        tbb::parallel_for(0, nz, [&](int k) {
-            for (int j = 0; j < ny; ++j)
-                for (int i = 0; i < nx; ++i) {
-                    if (!faceIsFree(axis, i, j, k)) continue;
-                    int lo[3] = {i, j, k};
-                    lo[axis] -= 1;
-                    const double gradient = double(mPressure[cellIndex(i, j, k)]) -
-                                            mPressure[cellIndex(lo[0], lo[1], lo[2])];
-                    mFace[axis][faceIndex(axis, i, j, k)] -= float(gradient);
-                }
-        });
-    }
+    forEachFace(mN, [&](int axis, int i, int j, int k) {
+        if (!faceIsFree(axis, i, j, k)) return;
+        int lo[3] = {i, j, k};
+        lo[axis] -= 1;
+        const double gradient = double(mPressure[cellIndex(i, j, k)]) - mPressure[cellIndex(lo[0], lo[1], lo[2])];
+        mFace[axis][faceIndex(axis, i, j, k)] -= float(gradient);
+    });
     return it;
 }
 

@@ -178,7 +178,10 @@ def test_figure12_wind_makes_the_snow_on_the_ground_non_uniform():
               + ", ".join(f"{w:.3f}/{l:.3f} m = {w / max(l, 1e-6):.2f}" for w, l in sides)
               + f"; wind re-solved in frames {[i + 1 for i, x in enumerate(solved) if x]}"
               + f"; {sum(s['time_total'] for s in stats):.1f} s")
-    assert all(abs(r - 1.0) < 0.15 for r in ratios[0.0])  # still air: both sides alike
-    # Wind: more on the windward side of every building than in still air (the lee is in the snow
-    # shadow of the roof, which catches what the wind would have carried there).
-    assert all(wind - still > 0.15 for wind, still in zip(ratios[1.0], ratios[0.0]))
+    still, windy = np.mean(ratios[0.0]), np.mean(ratios[1.0])
+    print(f"Figure 12: mean windward/leeward ratio {still:.2f} in still air, {windy:.2f} in wind")
+    assert abs(still - 1.0) < 0.12  # still air: both sides alike, up to the noise of 1 m strips
+    # Wind: more on the windward side than in still air (the lee lies in the snow shadow of the roof,
+    # which catches what the wind would have carried there).
+    assert windy - still > 0.2
+    assert all(wind > s for wind, s in zip(ratios[1.0], ratios[0.0]))

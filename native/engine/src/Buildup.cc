@@ -392,7 +392,13 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     run.stats.volumeEmitted = double(count) * vPackage;
     run.stats.timeEmit = stage.lap();
 
+    // The propagation buffer: deposits accumulate until bufferSize of them are pending (or the frame
+    // runs out of packages), then one re-initialization covers everything they changed. Late in a frame
+    // the trace batches are small (a few remainders each); re-initializing after each cost ~1 ms apiece.
     std::vector<Package> batch;
+    openvdb::MaskGrid changed(false);
+    changed.setTransform(work->transform().copy());
+    std::int64_t pending = 0;
     while (!run.queue.empty()) {
         const std::size_t n = std::min<std::size_t>(run.queue.size(), std::size_t(mSettings.bufferSize));
         batch.assign(run.queue.begin(), run.queue.begin() + std::ptrdiff_t(n));
@@ -400,14 +406,18 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         const std::vector<TraceOutcome> outcomes = traceBatch(batch, run.context, interrupter);
         run.stats.timeTrace += stage.lap();
 
-        openvdb::MaskGrid changed(false);
-        changed.setTransform(work->transform().copy());
+        const std::int64_t before = run.stats.deposits;
         applyBatch(run, batch, outcomes, changed);
+        pending += run.stats.deposits - before;
         run.stats.timeDeposit += stage.lap();
 
-        run.stats.reinitVoxels += std::int64_t(reinitializeChanged(*work, changed));
-        run.stats.timeReinit += stage.lap();
-        ++run.stats.batches;
+        if (pending >= mSettings.bufferSize || run.queue.empty()) {
+            run.stats.reinitVoxels += std::int64_t(reinitializeChanged(*work, changed));
+            changed.clear();
+            pending = 0;
+            ++run.stats.batches;
+            run.stats.timeReinit += stage.lap();
+        }
         throwIfCanceled(interrupter);
     }
     openvdb::tools::pruneLevelSet(work->tree());

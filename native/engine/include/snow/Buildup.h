@@ -61,7 +61,7 @@ struct FrameStats
     double volumeLost = 0.0;       ///< carried out of the domain
     double volumeDiscarded = 0.0;  ///< remainders at or below the minimum package volume
     double timeEmit = 0.0, timeTrace = 0.0, timeDeposit = 0.0, timeReinit = 0.0, timeTotal = 0.0;
-    std::int64_t batches = 0;
+    std::int64_t batches = 0;      ///< re-initializations (one per full propagation buffer)
     std::int64_t reinitVoxels = 0; ///< voxels in the re-initialization masks, summed over batches
     bool windSolved = false;       ///< the wind was (re-)solved this frame: solid cells changed
     WindSolveStats wind;           ///< that solve, when there was one

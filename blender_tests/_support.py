@@ -121,3 +121,71 @@ def box_mesh(snowbuild, name, lo, hi):
     vertices = np.asarray(lo) + corners * (np.asarray(hi) - np.asarray(lo))
     quads = np.array([[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]])
     return snowbuild.Mesh(name, vertices, None, quads)
+
+
+def snow_scene(sphere_segments=24):
+    """A 1.5 m ground plane, a sphere resting above it and a box: the tiny scene the bake tests snow on.
+
+    Returns (ground, sphere, box), all selected and nothing else.
+    """
+    import bmesh
+    import bpy
+    from mathutils import Matrix
+
+    clear_scene()
+
+    def made(name, build, location):
+        mesh = bpy.data.meshes.new(name)
+        bm = bmesh.new()
+        build(bm)
+        bm.to_mesh(mesh)
+        bm.free()
+        ob = link(bpy.data.objects.new(name, mesh))
+        ob.location = location
+        return ob
+
+    ground = made("Ground", lambda bm: bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.75),
+                  (0.0, 0.0, 0.0))
+    sphere = made("Sphere", lambda bm: bmesh.ops.create_uvsphere(
+        bm, u_segments=sphere_segments, v_segments=sphere_segments // 2, radius=0.3), (-0.15, 0.0, 0.45))
+    box = made("Box", lambda bm: bmesh.ops.create_cube(bm, size=0.3, matrix=Matrix.Identity(4)),
+               (0.45, 0.35, 0.15))
+    select_only([ground, sphere, box])
+    bpy.context.view_layer.objects.active = sphere
+    return ground, sphere, box
+
+
+def configure(cache_directory, voxel_size=0.06, radius=0.08, snowfall=0.03, frame_start=1, frame_end=4, **more):
+    """Set the scene's Snow settings for a quick bake; returns the property group."""
+    import bpy
+
+    p = bpy.context.scene.snow_buildup
+    p.cache_directory = cache_directory
+    p.voxel_size, p.radius, p.snowfall = voxel_size, radius, snowfall
+    p.frame_start, p.frame_end = frame_start, frame_end
+    for name, value in more.items():
+        setattr(p, name, value)
+    return p
+
+
+def evaluated_points(ob, frame=None):
+    """World-space vertices of ``ob`` as evaluated at scene ``frame`` (default: the current one)."""
+    import bpy
+
+    if frame is not None:
+        bpy.context.scene.frame_set(frame)
+    return world_vertices(ob)
+
+
+def expect_operator_error(call, *fragments):
+    """Run ``call`` (a bpy.ops call); it must fail with a report containing every fragment."""
+    try:
+        result = call()
+    except RuntimeError as error:
+        message = str(error)
+    else:
+        raise AssertionError(f"the operator returned {result} instead of reporting an error")
+    print(f"     reported: {message.strip()}")
+    for fragment in fragments:
+        check(fragment in message, f"{fragment!r} not in {message!r}")
+    return message

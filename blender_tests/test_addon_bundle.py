@@ -45,6 +45,7 @@ def _enable_and_convert(scripts):
     path = os.path.join(scripts, "out.vdb")
     check(bpy.ops.snow_buildup.convert_selected(filepath=path, voxel_size=0.1) == {"FINISHED"}, "operator")
     check(os.path.exists(path), f"{path} not written")
+    _accumulate_one_frame(scripts)
     # Reload Scripts (F8; its operator only runs from the event loop) re-runs the add-on's modules, but the
     # engine must stay the one copy already loaded.
     old_class = bpy.types.SNOW_BUILDUP_OT_convert_selected
@@ -57,6 +58,16 @@ def _enable_and_convert(scripts):
     check(os.path.exists(path), f"{path} not written after Reload Scripts")
     addon_utils.disable("snow_buildup", default_set=True, handle_error=None)
     check(not hasattr(bpy.types, "SNOW_BUILDUP_OT_convert_selected"), "operator still registered")
+
+
+def _accumulate_one_frame(scripts):
+    """The whole bake (the bundled engine's snowbuild.bake, the panel's settings) works from this copy."""
+    p = bpy.context.scene.snow_buildup
+    p.cache_directory, p.voxel_size, p.radius, p.frame_end = os.path.join(scripts, "cache"), 0.1, 0.12, 1
+    _support.select_only([bpy.data.objects["Box"]])
+    check(bpy.ops.snow_buildup.accumulate() == {"FINISHED"}, "Accumulate Snow")
+    check(sorted(os.listdir(p.cache_directory))[-1] == "snow_0001.vdb", f"{os.listdir(p.cache_directory)}")
+    check(bpy.ops.snow_buildup.free() == {"FINISHED"}, "Free")
 
 
 def test_staged_bundle():

@@ -48,7 +48,9 @@ def test_non_mesh_objects_are_skipped_with_a_warning():
     print(f"     warnings: {exported.warnings}")
     check("'Cam'" in exported.warnings[0] and "camera" in exported.warnings[0], exported.warnings[0])
     check("'Marker'" in exported.warnings[1] and "empty" in exported.warnings[1], exported.warnings[1])
-    check(exported.meshes[0].triangle_count == 12, f"{exported.meshes[0].triangle_count} triangles")
+    box_mesh = exported.meshes[0]
+    check(box_mesh.quad_count == 6 and box_mesh.triangle_count == 0,  # quads stay quads (see world_faces)
+          f"{box_mesh.quad_count} quads, {box_mesh.triangle_count} triangles")
 
 
 def test_empty_selection_raises():

@@ -8,7 +8,7 @@ bl_info = {
     "author": "Snow Buildup contributors",
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
-    "location": "3D Viewport > Object > Convert Selected to Level Sets",
+    "location": "3D Viewport > Sidebar (N) > Snow",
     "description": "Grow snow on the selected objects with an OpenVDB level-set engine",
     "category": "Physics",
 }
@@ -20,21 +20,22 @@ _reloading = "native" in locals()
 import bpy  # noqa: E402
 
 # native.py loads the engine lazily, so a missing engine never stops the add-on from being enabled.
-from . import native, mesh_export, convert, scene_import, operators, preferences  # noqa: E402
+from . import (native, settings_table, cache, bake_job, mesh_export, convert, material,  # noqa: E402
+               scene_import, properties, baking, operators, panel, preferences, cli)
 
+_modules = (native, settings_table, cache, bake_job, mesh_export, convert, material, scene_import, properties,
+            baking, operators, panel, preferences, cli)
 if _reloading:
     import importlib
 
-    for _module in (native, mesh_export, convert, scene_import, operators, preferences):
+    for _module in _modules:
         importlib.reload(_module)
 
-_classes = (
-    preferences.SnowBuildupPreferences,
-    operators.SNOW_BUILDUP_OT_convert_selected,
-)
+_classes = (preferences.SnowBuildupPreferences,) + operators.classes + panel.classes
 
 
 def register():
+    properties.register()
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object.append(operators.draw_object_menu)
@@ -46,6 +47,11 @@ def register():
 
 
 def unregister():
+    job = bake_job.current()
+    if job is not None:  # a worker must not outlive the add-on that reads its results
+        job.cancel()
+        job.wait(10.0)
     bpy.types.VIEW3D_MT_object.remove(operators.draw_object_menu)
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
+    properties.unregister()

@@ -39,6 +39,11 @@ def load():
     return _module
 
 
+def submodule(name):
+    """A module of the loaded snowbuild package (``bake``, ``scene``), wherever that package lives."""
+    return importlib.import_module(f"{load().__name__}.{name}")
+
+
 def status():
     """One line for the user: which engine is loaded, or why none is."""
     try:

@@ -1,12 +1,201 @@
-"""Operators. The full bake UI (panel, modal bake) comes later; this converts the selection once."""
+"""Operators: Accumulate Snow (modal with a worker thread, or blocking in execute()), Free, Cancel, and
+Convert Selected to Level Sets. Thin: the work is in baking.py and bake_job.py."""
 
 import os
-import tempfile
 
 import bpy
-from bpy.props import FloatProperty, StringProperty
+from bpy.props import BoolProperty, FloatProperty, StringProperty
 
-from . import convert, scene_import
+from . import bake_job, baking, convert, scene_import
+
+# RuntimeError covers native.NativeModuleError and snowbuild.Cancelled too.
+USER_ERRORS = (ValueError, RuntimeError, OSError)
+TIMER_SECONDS = 0.1
+
+
+def _error_text(error):
+    return "Snow: " + (" ".join(str(error).split()) or type(error).__name__)
+
+
+def _redraw(context):
+    """Redraw the sidebars showing the Snow panel; the viewports redraw by themselves when the snow changes
+    (a whole-area redraw per frame would cost the UI more than the bake's progress is worth)."""
+    for window in context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                for region in area.regions:
+                    if region.type == "UI":
+                        region.tag_redraw()
+
+
+class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
+    """Grow snow on the selected mesh objects, frame by frame, into the cache directory (Esc cancels and
+    keeps the frames done)"""
+
+    bl_idname = "snow_buildup.accumulate"
+    bl_label = "Accumulate Snow"
+    # UNDO: the step holds the Snow objects, so undoing a later edit does not take them away too. (The
+    # cache is on disk; no undo takes it back.)
+    bl_options = {"REGISTER", "UNDO"}
+
+    resume: BoolProperty(
+        name="Resume", default=False, options={"SKIP_SAVE"},
+        description="Continue the cached bake with the objects it was baked from, not the selection")
+
+    @classmethod
+    def poll(cls, _context):
+        if bake_job.current() is not None:
+            cls.poll_message_set("A snow bake is running (Esc cancels it)")
+            return False
+        return True
+
+    # ---- blocking: --background, scripts, the command line -----------------------------------------
+
+    def execute(self, context):
+        wm = context.window_manager
+
+        def progress(p):
+            line = job.progress_line(p)
+            if line:
+                print(line, flush=True)
+            wm.progress_update(job.fraction())
+
+        try:
+            job, warnings = baking.prepare(context, self.resume)
+        except USER_ERRORS as error:
+            self.report({"ERROR"}, _error_text(error))
+            return {"CANCELLED"}
+        self._report_warnings(warnings)
+        wm.progress_begin(0.0, 1.0)
+        try:
+            job.run(progress)
+        finally:
+            wm.progress_end()
+        return self._finish(context, job)
+
+    # ---- modal: the UI stays responsive while a worker thread bakes --------------------------------
+
+    def invoke(self, context, _event):
+        try:
+            job, warnings = baking.prepare(context, self.resume)
+        except USER_ERRORS as error:
+            self.report({"ERROR"}, _error_text(error))
+            return {"CANCELLED"}
+        self._report_warnings(warnings)
+        # The scene by name: a reference kept across events would dangle if the scene were deleted meanwhile.
+        self._job, self._scene_name, self._shown, self._status = job, context.scene.name, False, None
+        self._display_failed = False
+        job.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(TIMER_SECONDS, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0.0, 1.0)
+        self._update_status(context)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC" and event.value == "PRESS":
+            self._job.cancel()
+            self._update_status(context)
+            return {"RUNNING_MODAL"}
+        if event.type == "TIMER":
+            scene = bpy.data.scenes.get(self._scene_name)
+            events = self._job.poll()
+            if scene is not None and not self._display_failed:
+                try:
+                    self._shown = baking.apply_progress(scene, events, self._shown)
+                except USER_ERRORS as error:  # the bake goes on; the frames stay on disk
+                    self._display_failed = True
+                    self.report({"WARNING"}, f"Snow: cannot show the baked frames: {error}")
+            if self._job.finished.is_set():
+                self._end_modal(context)
+                return self._finish(context, self._job)
+            self._update_status(context)
+        # Everything else goes on to Blender: the user can scrub, orbit and look at the snow as it grows.
+        return {"PASS_THROUGH"}
+
+    def cancel(self, context):
+        # Blender ends the operator (window closed, another file opened): stop the worker, keep the frames.
+        self._job.cancel()
+        self._job.wait(10.0)
+        self._end_modal(context)
+
+    def _update_status(self, context):
+        status = "Snow: " + self._job.status()
+        if status == self._status:
+            return  # redraw only for news: a redraw costs far more than a timer tick
+        self._status = status
+        context.window_manager.progress_update(self._job.fraction())
+        if context.workspace is not None:
+            context.workspace.status_text_set(status)
+        _redraw(context)
+
+    def _end_modal(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+        _redraw(context)
+
+    # ---- both -------------------------------------------------------------------------------------
+
+    def _report_warnings(self, warnings):
+        for warning in warnings:
+            self.report({"WARNING"}, f"Snow: {warning}")
+
+    def _finish(self, context, job):
+        scene = bpy.data.scenes.get(getattr(self, "_scene_name", context.scene.name))
+        try:
+            if scene is not None:
+                baking.finish(scene, job, getattr(self, "_shown", False))
+        except USER_ERRORS as error:
+            self.report({"WARNING"}, f"Snow: cannot show the baked frames: {error}")
+        level, text = job.outcome()
+        self.report({level}, text)
+        print(text, flush=True)
+        # A stopped or failed bake that left frames still changed the scene (its frames are shown).
+        shown = scene is not None and baking.props(scene).volume_object is not None
+        return {"FINISHED"} if job.succeeded or shown else {"CANCELLED"}
+
+
+class SNOW_BUILDUP_OT_free(bpy.types.Operator):
+    """Delete the frames this add-on wrote in the cache directory (no other file) and the snow objects"""
+
+    bl_idname = "snow_buildup.free"
+    bl_label = "Free"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, _context):
+        if bake_job.current() is not None:
+            cls.poll_message_set("A snow bake is running (Esc cancels it)")
+            return False
+        return True
+
+    def execute(self, context):
+        try:
+            removed = baking.free(context.scene)
+        except USER_ERRORS as error:
+            self.report({"ERROR"}, _error_text(error))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Snow: freed the cache ({len(removed)} files deleted)")
+        return {"FINISHED"}
+
+
+class SNOW_BUILDUP_OT_cancel(bpy.types.Operator):
+    """Stop the snow bake after the frame being baked is dropped; every finished frame stays (same as Esc)"""
+
+    bl_idname = "snow_buildup.cancel"
+    bl_label = "Cancel Bake"
+
+    @classmethod
+    def poll(cls, _context):
+        return bake_job.current() is not None
+
+    def execute(self, _context):
+        bake_job.current().cancel()
+        return {"FINISHED"}
 
 
 class SNOW_BUILDUP_OT_convert_selected(bpy.types.Operator):
@@ -40,8 +229,7 @@ class SNOW_BUILDUP_OT_convert_selected(bpy.types.Operator):
             os.makedirs(os.path.dirname(path), exist_ok=True)
             convert.write_level_sets(path, result.grids, context.scene.frame_current, voxel_size, half_width)
             scene_import.import_level_sets(path)
-        # RuntimeError covers native.NativeModuleError and snowbuild.Cancelled too.
-        except (ValueError, RuntimeError, OSError) as error:
+        except USER_ERRORS as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         for warning in result.warnings:
@@ -51,13 +239,17 @@ class SNOW_BUILDUP_OT_convert_selected(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def output_path(filepath):
-    """Absolute path for ``filepath``; '//' means the temporary folder while the .blend is unsaved."""
-    if filepath.startswith("//") and not bpy.data.filepath:
-        return os.path.join(tempfile.gettempdir(), filepath[2:])
-    return os.path.abspath(bpy.path.abspath(filepath))
+output_path = baking.output_path
+
+classes = (
+    SNOW_BUILDUP_OT_accumulate,
+    SNOW_BUILDUP_OT_free,
+    SNOW_BUILDUP_OT_cancel,
+    SNOW_BUILDUP_OT_convert_selected,
+)
 
 
 def draw_object_menu(menu, _context):
     menu.layout.separator()
+    menu.layout.operator(SNOW_BUILDUP_OT_accumulate.bl_idname, icon="FREEZE")
     menu.layout.operator(SNOW_BUILDUP_OT_convert_selected.bl_idname)

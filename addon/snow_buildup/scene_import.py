@@ -11,9 +11,13 @@ import re
 import bpy
 from mathutils import Matrix, Vector
 
+from . import material
 from .mesh_export import GENERATED_KEY
 
 COLLECTION_NAME = "Snow Buildup"
+VOLUME_NAME = "Snow Volume"
+MESH_NAME = "Snow"
+GAP_MODIFIER = "Snow Gap"
 
 # The last run of digits before ".vdb" is the frame number, as Blender's own sequence detection reads it.
 _NUMBERED = re.compile(r"^(.*?)(\d+)(\.vdb)$", re.IGNORECASE)
@@ -39,20 +43,31 @@ def import_level_sets(filepath, name="Snow Level Sets", grid_name="surface", seq
     return volume_object, mesher
 
 
-def new_volume(filepath, name, sequence=False):
+def new_volume(filepath, name, sequence=False, frames=None, scene_start=None):
+    """A new Volume datablock reading ``filepath``, or with ``sequence`` the numbered files beside it.
+
+    ``frames`` (first, last) are the file numbers to play (default: every file numbered like
+    ``filepath``); ``scene_start`` is the scene frame that shows file ``first`` (default: ``first``, so
+    that file number = scene frame).
+    """
     # Always a new datablock: one that has read a file keeps showing its grids after the file is rewritten.
     volume = bpy.data.volumes.new(name)
     volume.filepath = filepath
     if sequence:
-        first, last = sequence_range(filepath)
+        first, last = frames if frames is not None else sequence_range(filepath)
         volume.is_sequence = True
-        volume.frame_start = first
-        volume.frame_duration = last - first + 1
-        # Blender reads file wrap(frame - frame_start + 1) + frame_offset; this makes it file = frame.
-        volume.frame_offset = first - 1
+        set_sequence_frames(volume, first, last, first if scene_start is None else scene_start)
         # Past the last baked frame, keep showing the last snow rather than nothing.
         volume.sequence_mode = "EXTEND"
     return volume
+
+
+def set_sequence_frames(volume, first, last, scene_start):
+    """Play files ``first``..``last`` from scene frame ``scene_start`` on."""
+    volume.frame_start = scene_start
+    volume.frame_duration = last - first + 1
+    # Blender reads file wrap(frame - frame_start + 1) + frame_offset; at scene_start that is file first.
+    volume.frame_offset = first - 1
 
 
 def sequence_range(filepath):
@@ -81,9 +96,12 @@ def half_voxel_offset(filepath, grid_name):
     return -(index_to_object @ Vector((0.5, 0.5, 0.5)))
 
 
-def add_mesher(name, volume_object, grid_name, collection):
-    """A mesh object whose Volume to Mesh modifier shows the zero level of ``grid_name``."""
-    mesher = bpy.data.objects.get(name)
+def add_mesher(name, volume_object, grid_name, collection, mesher=None, threshold=0.0):
+    """A mesh object whose Volume to Mesh modifier shows the ``threshold`` level of ``grid_name``.
+
+    ``mesher`` is the object to use; without it, the mesh object called ``name`` or a new one.
+    """
+    mesher = mesher if mesher is not None else bpy.data.objects.get(name)
     if mesher is None or mesher.type != "MESH":
         mesher = bpy.data.objects.new(name, bpy.data.meshes.new(name))
     if mesher.name not in collection.objects:
@@ -96,12 +114,95 @@ def add_mesher(name, volume_object, grid_name, collection):
     modifier = next((m for m in mesher.modifiers if m.type == "VOLUME_TO_MESH"), None)
     modifier = modifier or mesher.modifiers.new("Snow Level Set", "VOLUME_TO_MESH")
     modifier.object = volume_object
-    modifier.grid_name = grid_name
     modifier.resolution_mode = "GRID"
-    modifier.threshold = 0.0  # the zero crossing of a signed distance field is its surface
     modifier.adaptivity = 0.0
     modifier.use_smooth_shade = True
+    set_mesher_level(mesher, grid_name, threshold)
     return mesher
+
+
+def set_mesher_level(mesher, grid_name, threshold=0.0):
+    """Mesh ``grid_name`` at distance ``threshold`` (0: the zero crossing of a signed distance field)."""
+    modifier = next(m for m in mesher.modifiers if m.type == "VOLUME_TO_MESH")
+    if modifier.grid_name != grid_name:
+        modifier.grid_name = grid_name
+    if modifier.threshold != threshold:
+        modifier.threshold = threshold
+
+
+def show_cache(filepath, last, scene_start, grid_name, gap, volume_object=None, mesher=None):
+    """Play the bake whose frame 0 is ``filepath`` (snow_0000.vdb): files 0..``last``, file 0 at scene frame
+    ``scene_start``, as a Volume object and a snow mesh of ``grid_name`` pushed out by ``gap`` (m).
+
+    ``volume_object`` and ``mesher`` are the objects of an earlier call to reuse (None: new ones). The
+    Volume datablock is always new, so a bake written again under the same file names shows its new grids.
+    Returns (volume_object, mesher).
+    """
+    collection = _snow_collection(bpy.context.scene)
+    offset = half_voxel_offset(os.path.abspath(bpy.path.abspath(filepath)), grid_name)
+    volume = new_volume(filepath, VOLUME_NAME, sequence=True, frames=(0, last), scene_start=scene_start)
+    if volume_object is None or volume_object.type != "VOLUME":
+        volume_object = bpy.data.objects.new(VOLUME_NAME, volume)
+    else:
+        old, volume_object.data = volume_object.data, volume
+        if old is not None and old.users == 0:
+            bpy.data.volumes.remove(old)
+    if volume_object.name not in collection.objects:
+        collection.objects.link(volume_object)
+    volume_object[GENERATED_KEY] = True
+    volume_object.parent = None
+    volume_object.matrix_world = Matrix.Translation(offset)
+    volume_object.display_type = "BOUNDS"
+    volume_object.hide_render = True
+    if mesher is None or mesher.type != "MESH":  # never an object found by name: it may be the user's
+        mesher = bpy.data.objects.new(MESH_NAME, bpy.data.meshes.new(MESH_NAME))
+    add_mesher(MESH_NAME, volume_object, grid_name, collection, mesher=mesher)
+    set_gap(mesher, gap)
+    material.assign(mesher, material.snow_material())
+    return volume_object, mesher
+
+
+def extend_cache(volume_object, last):
+    """Play files 0..``last`` (more frames were baked); the scene frame of file 0 stays."""
+    volume = volume_object.data
+    if volume.frame_duration != last + 1:
+        volume.frame_duration = last + 1
+
+
+def set_gap(mesher, gap):
+    """Push the snow mesh out along its normals by ``gap`` metres.
+
+    The mesh of the snow layer has its underside exactly on the objects, and the mesh of snow + objects
+    coincides with them wherever no snow lies: both would flicker (z-fight) against the objects. Moved out,
+    the underside sits inside the objects, hidden. (The Volume to Mesh modifier cannot do it: its
+    threshold stops at 0.)
+    """
+    modifier = mesher.modifiers.get(GAP_MODIFIER)
+    if gap <= 0.0:
+        if modifier is not None:
+            mesher.modifiers.remove(modifier)
+        return
+    if modifier is None:
+        modifier = mesher.modifiers.new(GAP_MODIFIER, "DISPLACE")
+        modifier.direction = "NORMAL"
+        modifier.space = "LOCAL"  # the mesher's matrix is the identity
+        modifier.mid_level = 0.0  # without a texture the displacement is (1 - mid_level) x strength
+    if abs(modifier.strength - gap) > 1e-9:
+        modifier.strength = gap
+
+
+def remove_objects(*objects):
+    """Delete the objects this add-on made (and their data when nothing else uses it)."""
+    for ob in objects:
+        if ob is None or not ob.get(GENERATED_KEY):
+            continue
+        data = ob.data
+        bpy.data.objects.remove(ob)
+        if data is not None and data.users == 0:
+            if isinstance(data, bpy.types.Volume):
+                bpy.data.volumes.remove(data)
+            elif isinstance(data, bpy.types.Mesh):
+                bpy.data.meshes.remove(data)
 
 
 def _object_with_data(name, data, collection):

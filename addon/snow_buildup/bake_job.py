@@ -1,0 +1,191 @@
+"""One bake, run by snowbuild.bake.Bake, either in a worker thread (the modal operator) or in the caller's
+thread (execute(), the command line), with its progress, status line and outcome. No bpy here.
+
+The worker never touches Blender: the driver's progress callback only puts its Progress values into a
+thread-safe queue, which the operator's timer drains on the main thread (poll()). cancel() may be called
+from any thread; the engine notices within a fraction of a frame and every frame already on disk stays.
+"""
+
+import queue
+import threading
+import time
+
+from . import native
+
+# Callables run as observer(job, progress) on the thread running the bake, for every Progress of every job:
+# the command line prints through one, tests cancel through one. They must not touch bpy.
+observers = []
+
+_current = None
+
+
+def current():
+    """The bake that is running (there is at most one), or None."""
+    return _current if _current is not None and not _current.finished.is_set() else None
+
+
+class BakeJob:
+    """Bake frames 1..settings['frames'] of ``meshes`` into ``directory``.
+
+    Errors are not raised from run(): they end the job, and outcome() says what happened.
+    """
+
+    def __init__(self, meshes, settings, directory, digest, threads=None):
+        snowbuild = native.load()
+        self.interrupter = snowbuild.Interrupter()
+        self.directory = directory
+        self._bake = native.submodule("bake").Bake(
+            meshes, settings, directory, digest=digest, progress=self._progress,
+            interrupter=self.interrupter, threads=threads)
+        self.total = int(self._bake.settings["frames"])
+        self.object_count = len(meshes)
+        self.last_done = -1  # the last frame on disk, as far as this job knows
+        self.frame_seconds = []  # run time of each frame >= 1 baked by this job
+        self.started = self.ended = None
+        self.result = self.error = None
+        self.cancel_requested = False
+        self.cancel_time = None
+        self.finished = threading.Event()
+        self._events = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._thread = None
+        self._began = False  # the driver reported its first step (so an error belongs to a frame)
+        self._on_progress = None
+
+    # ---- running ----------------------------------------------------------------------------------
+
+    def run(self, on_progress=None):
+        """Bake in the calling thread until done, canceled or failed; ``on_progress(progress)`` is called
+        in this thread for every step (so a caller on Blender's main thread may touch bpy in it)."""
+        global _current
+        _current = self
+        self._on_progress = on_progress
+        self.started = time.perf_counter()
+        try:
+            self.result = self._bake.run(1, self.total)
+        except BaseException as error:  # noqa: BLE001  (handed to outcome(); the worker must not die silently)
+            self.error = error
+        finally:
+            self.ended = time.perf_counter()
+            self.finished.set()
+            self._events.put(None)  # wakes a poller; poll() skips it
+
+    def start(self):
+        """Bake in a worker thread; returns at once."""
+        global _current
+        _current = self
+        self.started = time.perf_counter()
+        # A daemon, so that quitting Blender mid-frame does not hang on it (cancel() first where possible).
+        self._thread = threading.Thread(target=self.run, name="snow_buildup-bake", daemon=True)
+        self._thread.start()
+
+    def cancel(self):
+        if not self.cancel_requested:
+            self.cancel_time = time.perf_counter()
+        self.cancel_requested = True
+        self.interrupter.cancel()
+
+    def stop_latency(self):
+        """Seconds from cancel() to the end of the bake (None unless canceled and ended)."""
+        if self.cancel_time is None or self.ended is None:
+            return None
+        return self.ended - self.cancel_time
+
+    def wait(self, timeout=None):
+        return self.finished.wait(timeout)
+
+    def _progress(self, progress):
+        with self._lock:
+            self._began = True
+            if progress.kind in ("frame", "resume", "up_to_date"):
+                self.last_done = max(self.last_done, progress.frame)
+            if progress.kind == "frame" and progress.frame >= 1:
+                self.frame_seconds.append(progress.seconds)
+        self._events.put(progress)
+        for observer in list(observers):
+            observer(self, progress)
+        if self._on_progress is not None:
+            self._on_progress(progress)
+
+    def poll(self):
+        """The Progress values reported since the last poll, oldest first (main thread)."""
+        events = []
+        while True:
+            try:
+                event = self._events.get_nowait()
+            except queue.Empty:
+                return events
+            if event is not None:
+                events.append(event)
+
+    # ---- telling the user -------------------------------------------------------------------------
+
+    def seconds_per_frame(self):
+        with self._lock:
+            return sum(self.frame_seconds) / len(self.frame_seconds) if self.frame_seconds else None
+
+    def elapsed(self):
+        end = self.ended if self.ended is not None else time.perf_counter()
+        return end - self.started if self.started is not None else 0.0
+
+    def status(self, hint="Esc to cancel"):
+        """'frame 12/48 · 3.1 s/frame · Esc to cancel' for the frame being baked now."""
+        with self._lock:
+            running = self.last_done + 1
+        if self.cancel_requested and not self.finished.is_set():
+            parts = [f"canceling frame {running}/{self.total}"]
+        elif running == 0:
+            parts = [f"scan-converting {self.object_count} object{'s' if self.object_count != 1 else ''}"]
+        else:
+            parts = [f"frame {min(running, self.total)}/{self.total}"]
+        per_frame = self.seconds_per_frame()
+        if per_frame is not None:
+            parts.append(f"{per_frame:.1f} s/frame")
+        if hint and not self.cancel_requested:
+            parts.append(hint)
+        return " · ".join(parts)
+
+    def fraction(self):
+        """How far the bake is, 0..1, counting frame 0 (the scan) as one frame."""
+        return min(1.0, (self.last_done + 1) / (self.total + 1))
+
+    def outcome(self):
+        """(level, text) once finished: level is 'INFO', 'WARNING' (canceled) or 'ERROR'."""
+        if self.error is not None:
+            reason = " ".join(str(self.error).split()) or type(self.error).__name__
+            if self._began:
+                return "ERROR", f"Snow: failed at frame {self.last_done + 1}: {reason}"
+            return "ERROR", f"Snow: {reason}"
+        result = self.result
+        if result is None:
+            return "ERROR", "Snow: the bake did not finish"
+        if result.canceled:
+            kept = f"frames 0-{self.last_done} kept" if self.last_done >= 0 else "no frame was finished"
+            return "WARNING", f"Snow: {result.message} ({kept})"
+        if not result.written:
+            return "INFO", f"Snow: frames 1-{self.total} were already baked"
+        return "INFO", f"Snow: complete ({self.elapsed():.1f} s)"
+
+    def progress_line(self, progress):
+        """One line for a console or log about ``progress``, or None for steps not worth a line."""
+        if progress.kind == "frame" and progress.frame == 0:
+            voxels = progress.stats.get("active_voxels")
+            return (f"Snow: frame 0/{self.total} (the scene as level sets{f', {voxels} active voxels' if voxels else ''})"
+                    f" in {progress.seconds:.2f} s")
+        if progress.kind == "frame":
+            parts = [f"Snow: frame {progress.frame}/{self.total} in {progress.seconds:.2f} s"]
+            per_frame = self.seconds_per_frame()
+            if per_frame is not None:
+                parts.append(f"{per_frame:.2f} s/frame")
+            for key, label in (("deposits", "deposits"), ("volume_added", "m³ added")):
+                if key in progress.stats:
+                    value = progress.stats[key]
+                    parts.append(f"{value:.4g} {label}" if isinstance(value, float) else f"{value} {label}")
+            return " · ".join(parts)
+        if progress.kind in ("scan", "resume", "up_to_date"):
+            return f"Snow: {progress.message}"
+        return None
+
+    @property
+    def succeeded(self):
+        return self.error is None and self.result is not None and not self.result.canceled

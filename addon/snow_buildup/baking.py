@@ -1,0 +1,221 @@
+"""Accumulate Snow without the UI: the scene's settings to a bake, the bake's frames to scene objects, and
+Free. The operators, the panel and the command line are thin layers over these functions.
+
+Frame numbers: the bake's frame n (n frames of snowfall; 0 is the bare scene) is file snow_000n.vdb and
+shows at scene frame Start - 1 + n, so with Start = 1 (the default) file number = scene frame.
+"""
+
+import os
+import tempfile
+
+import bpy
+
+from . import bake_job, cache, mesh_export, native, scene_import, settings_table
+from .properties import GRID_OF_OUTPUT
+
+
+# Open meshes (a ground plane) are given this many voxels of thickness below them (mesh_export.solidify_down).
+CLOSE_OPEN_VOXELS = 3.0
+
+
+def props(scene):
+    return scene.snow_buildup
+
+
+# ---- settings ------------------------------------------------------------------------------------------
+
+def engine_setting_names():
+    return native.submodule("scene").valid_setting_names()
+
+
+def visible_settings(section=None):
+    """The table rows the loaded engine has (of one panel section)."""
+    rows = settings_table.available(engine_setting_names())
+    return [s for s in rows if section is None or s.section == section]
+
+
+def frame_count(scene):
+    p = props(scene)
+    if p.frame_end < p.frame_start:
+        raise ValueError(f"the frame range {p.frame_start}-{p.frame_end} is empty: End must not be before Start")
+    return p.frame_end - p.frame_start + 1
+
+
+def bake_settings(scene):
+    """The engine's full settings dict for this scene's bake: the panel's values, the engine's defaults for
+    settings the panel does not show (as the cache stores them). ValueError for a bad value or frame range."""
+    p = props(scene)
+    values = {s.name: getattr(p, s.name) for s in settings_table.SETTINGS}
+    settings = settings_table.engine_settings(values, engine_setting_names(), frame_count(scene))
+    return native.submodule("scene").validate_settings(settings, "Snow settings")
+
+
+def output_path(filepath):
+    """Absolute path for ``filepath``; '//' means the temporary folder while the .blend is unsaved."""
+    if filepath.startswith("//") and not bpy.data.filepath:
+        return os.path.normpath(os.path.join(tempfile.gettempdir(), filepath[2:]))
+    return os.path.normpath(os.path.abspath(bpy.path.abspath(filepath)))
+
+
+def cache_directory(scene):
+    directory = props(scene).cache_directory.strip()
+    if not directory:
+        raise ValueError("the Cache directory is empty; set one, e.g. //snow_cache/")
+    return output_path(directory)
+
+
+def frame0_filepath(scene):
+    """snow_0000.vdb as the Volume should store it: relative to the .blend when the setting is, so the
+    folder of a saved .blend can move with its cache."""
+    path = cache.first_file(cache_directory(scene))
+    if props(scene).cache_directory.startswith("//") and bpy.data.filepath:
+        return bpy.path.relpath(path)
+    return path
+
+
+# ---- cache state ---------------------------------------------------------------------------------------
+
+def cache_info(scene):
+    """cache.CacheInfo of this scene's cache for its current settings."""
+    return cache.inspect(cache_directory(scene), bake_settings(scene))
+
+
+def is_locked(scene):
+    """Settings that a cached frame depends on cannot change while the cache holds frames (or a bake runs)."""
+    if bake_job.current() is not None:
+        return True
+    try:
+        return not cache_info(scene).empty
+    except (ValueError, RuntimeError, OSError):
+        return False
+
+
+# ---- baking --------------------------------------------------------------------------------------------
+
+def bake_objects(context, resume):
+    """The objects to bake: the selection for a new bake, the remembered ones for Resume.
+
+    Resume falls back to the selection when nothing is remembered (an undo can take the list back while
+    the cache stays on disk); the cache's geometry check still refuses objects it was not baked from.
+    """
+    p = props(context.scene)
+    if not resume or not p.objects:
+        return list(context.selected_objects)
+    if any(item.object is None for item in p.objects):
+        raise ValueError("an object the cache was baked from no longer exists; Free the cache and bake again")
+    return [item.object for item in p.objects]
+
+
+def prepare(context, resume=False):
+    """A BakeJob for the scene (not started) and the warnings about skipped objects.
+
+    Raises ValueError (nothing to bake, bad settings, a cache of another bake), OSError (the cache
+    directory cannot be written) or native.NativeModuleError, each with a message for the user.
+    """
+    scene = context.scene
+    if bake_job.current() is not None:
+        raise ValueError("a snow bake is already running; wait for it or press Esc")
+    settings = bake_settings(scene)
+    directory = cache_directory(scene)
+    exported = mesh_export.export_objects(bake_objects(context, resume), context.evaluated_depsgraph_get(),
+                                          close_open=CLOSE_OPEN_VOXELS * settings["voxel_size"])
+    cache.check_writable(directory)
+    info = cache.inspect(directory, settings)
+    if info.mismatch:
+        raise ValueError(f"the cache {directory} holds a bake with other settings ({info.mismatch}); Free it "
+                         f"or choose another Cache directory")
+    job = bake_job.BakeJob(exported.meshes, settings, directory, exported.digest)
+    _remember_objects(scene, exported.objects)
+    return job, exported.warnings
+
+
+def _remember_objects(scene, objects):
+    p = props(scene)
+    if [item.object for item in p.objects] == list(objects):
+        return
+    p.objects.clear()
+    for ob in objects:
+        p.objects.add().object = ob
+
+
+def run_blocking(context, resume=False, on_progress=None):
+    """Bake in this thread (execute(), the command line); returns (job, warnings) and shows the frames."""
+    job, warnings = prepare(context, resume)
+    job.run(on_progress)
+    finish(context.scene, job)
+    return job, warnings
+
+
+def finish(scene, job, shown=False):
+    """A bake ended (done, canceled or failed): show every frame on disk (asked of the directory, not the
+    job: after a failure the files may be gone)."""
+    cache.forget()
+    last = native.submodule("bake").cached_frames(job.directory)
+    if last >= 0:
+        (extend_frames if shown else show_frames)(scene, last)
+
+
+# ---- the scene objects ---------------------------------------------------------------------------------
+
+def show_frames(scene, last):
+    """Show cached frames 0..``last`` (new Volume datablock); nothing when there are none."""
+    if last < 0:
+        return
+    p = props(scene)
+    volume_object, mesher = scene_import.show_cache(
+        frame0_filepath(scene), last, p.frame_start - 1, GRID_OF_OUTPUT[p.output], gap_metres(scene),
+        volume_object=p.volume_object, mesher=p.mesh_object)
+    p.volume_object, p.mesh_object = volume_object, mesher
+
+
+def extend_frames(scene, last):
+    """More frames are on disk: let the Volume play them too."""
+    p = props(scene)
+    if p.volume_object is None or p.volume_object.data is None:
+        show_frames(scene, last)
+    else:
+        scene_import.extend_cache(p.volume_object, last)
+
+
+def apply_progress(scene, events, shown):
+    """Bring the scene up to date with a bake's Progress values; returns whether the objects exist now.
+
+    ``shown`` says whether this bake has made its objects yet: the first frame it reports makes them
+    (with a new datablock), later frames only extend the sequence.
+    """
+    last = max((e.frame for e in events if e.kind in ("frame", "resume", "up_to_date")), default=None)
+    if last is None:
+        return shown
+    if shown:
+        extend_frames(scene, last)
+    else:
+        show_frames(scene, last)
+    return True
+
+
+def gap_metres(scene):
+    p = props(scene)
+    return p.gap * settings_table.rounded(p.voxel_size)
+
+
+def update_display(scene):
+    """Output or Gap changed: re-mesh the other grid or move the mesh, without re-baking."""
+    p = props(scene)
+    if p.mesh_object is None or not any(m.type == "VOLUME_TO_MESH" for m in p.mesh_object.modifiers):
+        return
+    scene_import.set_mesher_level(p.mesh_object, GRID_OF_OUTPUT[p.output], 0.0)
+    scene_import.set_gap(p.mesh_object, gap_metres(scene))
+
+
+def free(scene):
+    """Delete the files a bake wrote in the cache directory (nothing else) and the objects that showed
+    them; returns the paths removed."""
+    if bake_job.current() is not None:
+        raise ValueError("a snow bake is running; press Esc to stop it before freeing its cache")
+    p = props(scene)
+    removed = native.submodule("bake").free(cache_directory(scene))
+    cache.forget()
+    scene_import.remove_objects(p.volume_object, p.mesh_object)
+    p.volume_object = p.mesh_object = None
+    p.objects.clear()
+    return removed

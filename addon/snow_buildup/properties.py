@@ -1,0 +1,93 @@
+"""Scene properties (``scene.snow_buildup``): every simulation setting, made from settings_table, plus the
+cache, the frame range, the display and what the last bake used.
+
+Every row of the table gets a property whether or not the loaded engine has the setting, so a .blend keeps
+its values across engine versions; the panel and the bake use only the rows the engine has.
+"""
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
+
+from . import settings_table
+
+DEFAULT_CACHE = "//snow_cache/"
+OUTPUTS = (
+    ("SNOW", "Snow Layer", "Only the snow, to show with the objects (grid 'snow')"),
+    ("SURFACE", "Snow + Objects", "One mesh of the objects under their snow (grid 'surface'); it encloses the "
+     "objects, so hide them to see their colours"),
+)
+GRID_OF_OUTPUT = {"SNOW": "snow", "SURFACE": "surface"}
+
+
+def _display_changed(self, context):
+    from . import baking  # the display is logic, not a property concern
+
+    baking.update_display(context.scene)
+
+
+def _bpy_property(setting):
+    """The bpy.props definition of one table row."""
+    common = {"name": setting.label, "description": setting.description}
+    limits = {key: getattr(setting, key) for key in ("min", "max", "soft_min", "soft_max")
+              if getattr(setting, key) is not None}
+    if setting.kind == "enum":
+        return EnumProperty(items=list(setting.items), default=setting.default, **common)
+    if setting.kind == "int":
+        return IntProperty(default=setting.default, **limits, **common)
+    return FloatProperty(default=setting.default, precision=setting.precision, subtype=setting.subtype,
+                         unit=setting.unit, step=_step(setting), **limits, **common)
+
+
+def _step(setting):
+    # Dragging a length of a few centimetres should move in millimetres (bpy's step is in 1/100 units).
+    return 0.1 if setting.unit in ("LENGTH", "VOLUME") else 10
+
+
+class SnowBuildupObject(bpy.types.PropertyGroup):
+    object: PointerProperty(type=bpy.types.Object, name="Object")
+
+
+_annotations = {s.name: _bpy_property(s) for s in settings_table.SETTINGS}
+_annotations.update(
+    frame_start=IntProperty(
+        name="Start", default=1, min=0, max=1048574,
+        description="Scene frame of the first snowfall: one frame of snow shows here, the bare scene before"),
+    frame_end=IntProperty(
+        name="End", default=24, min=0, max=1048574,
+        description="Last scene frame to bake (raise it after a bake and Resume to bake more)"),
+    cache_directory=StringProperty(
+        name="Cache", default=DEFAULT_CACHE, subtype="DIR_PATH",
+        description="Directory for the baked frames (snow_NNNN.vdb and .json); '//' is the .blend file's "
+        "folder (the temporary folder while the .blend is unsaved)"),
+    output=EnumProperty(name="Output", items=OUTPUTS, default="SNOW", update=_display_changed,
+                        description="What the snow mesh shows"),
+    gap=FloatProperty(
+        name="Gap", default=0.25, min=0.0, max=2.0, precision=2, update=_display_changed,
+        description="Push the snow mesh out along its normals by this many voxels, so that its underside "
+        "lies inside the objects and does not flicker against them (0: exactly the level set)"),
+    objects=CollectionProperty(type=SnowBuildupObject, name="Baked Objects",
+                               description="The objects the cache was baked from (Resume bakes these)"),
+    volume_object=PointerProperty(type=bpy.types.Object, name="Volume Object"),
+    mesh_object=PointerProperty(type=bpy.types.Object, name="Snow Mesh"),
+    show_advanced=BoolProperty(name="Advanced", default=False),
+)
+
+SnowBuildupSettings = type("SnowBuildupSettings", (bpy.types.PropertyGroup,), {
+    "__annotations__": _annotations,
+    "__doc__": "Snow Buildup settings of a scene",
+})
+
+classes = (SnowBuildupObject, SnowBuildupSettings)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.snow_buildup = PointerProperty(type=SnowBuildupSettings)
+
+
+def unregister():
+    del bpy.types.Scene.snow_buildup
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -28,6 +28,14 @@ def _redraw(context):
                         region.tag_redraw()
 
 
+def _no_bake_running(operator_class):
+    """Poll: one bake at a time, since two would write one cache."""
+    if bake_job.current() is not None:
+        operator_class.poll_message_set("A snow bake is running (Esc cancels it)")
+        return False
+    return True
+
+
 class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     """Grow snow on the selected mesh objects, frame by frame, into the cache directory (Esc cancels and
     keeps the frames done)"""
@@ -44,10 +52,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
 
     @classmethod
     def poll(cls, _context):
-        if bake_job.current() is not None:
-            cls.poll_message_set("A snow bake is running (Esc cancels it)")
-            return False
-        return True
+        return _no_bake_running(cls)
 
     # ---- blocking: --background, scripts, the command line -----------------------------------------
 
@@ -168,10 +173,7 @@ class SNOW_BUILDUP_OT_free(bpy.types.Operator):
 
     @classmethod
     def poll(cls, _context):
-        if bake_job.current() is not None:
-            cls.poll_message_set("A snow bake is running (Esc cancels it)")
-            return False
-        return True
+        return _no_bake_running(cls)
 
     def execute(self, context):
         try:

@@ -1,0 +1,211 @@
+"""The benchmark harness: the paper's four scenes (its Table 2 settings) timed stage by stage.
+
+    python3 -m snowbuild.bench --out out/bench [--scenes fig9,fig12] [--frames 25] [--no-speedup]
+
+Each scene runs in a child process (so its peak memory is its own), on all threads and, for the
+speed-up ratio, again on one. Writes bench.md and bench.json (a table beside the paper's times) and a
+top-down snow-depth picture per scene. Timings live here, never in pass/fail tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tarfile
+import time
+
+import numpy as np
+
+from . import _core
+from .analysis import snow_depth_map
+from .images import write_depth_png
+from .meshio import read_mesh
+from .scene import _box, _plane
+
+CGAL_DATA = "/usr/share/doc/libcgal-dev/data.tar.gz"  # Debian's libcgal-demo: real scanned meshes
+
+
+def _mesh(name, verts, tris=None, quads=None):
+    return _core.Mesh(name, np.asarray(verts, float), tris, quads)
+
+
+def _placed(v, t, q, centre=(0.0, 0.0, 0.0), name="box"):
+    return _mesh(name, v + np.asarray(centre), t if len(t) else None, q if len(q) else None)
+
+
+def _scan_model(member: str, cache: str, height: float, y_up: bool = True):
+    """A mesh from CGAL's data set, Z up, scaled to @height, standing on z = 0 centred on the origin."""
+    path = os.path.join(cache, os.path.basename(member))
+    if not os.path.exists(path):
+        os.makedirs(cache, exist_ok=True)
+        with tarfile.open(CGAL_DATA) as tar:
+            with tar.extractfile(member) as src, open(path, "wb") as dst:
+                dst.write(src.read())
+    v, t, q = read_mesh(path)
+    if y_up:  # the scans are Y up; turn them Z up
+        v = v[:, [0, 2, 1]] * np.array([1.0, -1.0, 1.0])
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    v = (v - [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]) * (height / (hi[2] - lo[2]))
+    return v, t, q
+
+
+def scene_fig9(cache, temperature=-2.0):
+    from .scene import _sphere
+    v, t, q = _sphere(1.0, 192)
+    return [_placed(v, t, q, name="sphere")], dict(voxel_size=2.2 / 128, radius=0.05, temperature=temperature,
+                                                     snowfall=0.02), 1.5 * 3600
+
+
+def scene_fig10(cache):
+    v, t, q = _scan_model("data/meshes/bunny00.off", cache, 0.8)
+    pv, pt, pq = _box(1.2, 1.2, 0.05)
+    meshes = [_mesh("bunny", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.025), "plane")]
+    return meshes, dict(voxel_size=1.2 / 128, radius=0.10, temperature=-5.0, snowfall=0.008), 3 * 3600
+
+
+def scene_fig11(cache):
+    v, t, q = _scan_model("data/meshes/armadillo.off", cache, 0.2)
+    pv, pt, pq = _box(0.3, 0.3, 0.01)
+    meshes = [_mesh("armadillo", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.005), "plane")]
+    return meshes, dict(voxel_size=0.3 / 256, radius=0.02, temperature=-5.0, snowfall=0.002), 4 * 3600
+
+
+BUILDINGS = (((-2.5, -2.0, 1.0), (2.0, 2.0, 2.0)), ((1.0, 2.0, 0.75), (2.0, 2.5, 1.5)), ((2.5, -2.25, 1.25), (1.0, 1.5, 2.5)))
+
+
+def scene_fig12(cache):
+    pv, pt, pq = _box(10.0, 10.0, 0.3)
+    meshes = [_placed(pv, pt, pq, (0, 0, -0.15), "plane")]
+    for i, (centre, size) in enumerate(BUILDINGS):
+        v, t, q = _box(*size)
+        meshes.append(_placed(v, t, q, centre, f"building{i}"))
+    return meshes, dict(voxel_size=10.0 / 128, radius=0.10, temperature=-3.0, snowfall=0.02, wind_speed=1.0,
+                        wind_resolution=64), 4 * 3600
+
+
+def scene_tiny(cache):
+    pv, pt, pq = _box(0.6, 0.6, 0.1)
+    bv, bt, bq = _box(0.2, 0.2, 0.2)
+    return ([_placed(pv, pt, pq, (0, 0, -0.05), "plane"), _placed(bv, bt, bq, (0, 0, 0.1), "box")],
+            dict(voxel_size=0.03, radius=0.05, temperature=-5.0, snowfall=0.02, wind_speed=0.5,
+                 wind_resolution=16), None)
+
+
+SCENES = {"fig9": scene_fig9, "fig10": scene_fig10, "fig11": scene_fig11, "fig12": scene_fig12,
+          "tiny": scene_tiny}
+STAGES = ("scan", "wind", "trace", "deposit", "reinit", "mesh", "write")
+
+
+def run_scene(name: str, frames: int, threads: int, out: str, cache: str) -> dict:
+    """Run one scene in this process and return its record."""
+    meshes, values, paper_seconds = SCENES[name](cache)
+    _core.set_thread_count(threads)
+    settings = _core.BuildupSettings()
+    for key, value in values.items():
+        if key != "voxel_size":
+            setattr(settings, key, value)
+    dx = values["voxel_size"]
+    times = dict.fromkeys(STAGES, 0.0)
+    start = time.perf_counter()
+    solid = _core.scan_convert(meshes, dx, half_width=_core.required_half_width(settings.radius, dx))
+    times["scan"] = time.perf_counter() - start
+    sim = _core.Simulation(solid, settings)
+    deposits = 0
+    for _ in range(frames):
+        stats = sim.run_frame()
+        deposits += stats["deposits"]
+        for stage in ("wind", "trace", "deposit", "reinit"):
+            times[stage] += stats[f"time_{stage}"]
+        times["trace"] += stats["time_emit"]
+    t0 = time.perf_counter()
+    snow = sim.snow_layer()
+    verts, _ = snow.to_mesh(adaptivity=0.0)
+    times["mesh"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _core.write_vdb(os.path.join(out, f"{name}.vdb"), [sim.surface, sim.solid, snow], {"frame": frames})
+    times["write"] = time.perf_counter() - t0
+    total = time.perf_counter() - start
+    (lo, hi) = solid.bounds()
+    xs = np.linspace(lo[0], hi[0], 160)
+    ys = np.linspace(lo[1], hi[1], 160)
+    depth = snow_depth_map(sim.surface, sim.solid, xs, ys, (lo[2] - dx, hi[2] + 1.0), dx / 2)
+    write_depth_png(os.path.join(out, f"{name}.png"), depth, scale=3)
+    return {"scene": name, "frames": frames, "threads": threads, "voxel_size": dx,
+            "resolution": round(max(h - l for l, h in zip(lo, hi)) / dx), "radius": settings.radius,
+            "temperature": settings.temperature, "snowfall": settings.snowfall, "wind_speed": settings.wind_speed,
+            "seconds": total, "stages": times, "deposits": deposits, "deposits_per_second": deposits / max(total, 1e-9),
+            "active_voxels": sim.surface.active_voxel_count, "snow_vertices": int(len(verts)),
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "paper_seconds": paper_seconds,
+            "paper_ratio": (paper_seconds / total) if paper_seconds else None}
+
+
+def _child(name, frames, threads, out, cache) -> dict:
+    cmd = [sys.executable, "-m", "snowbuild.bench", "--child", name, "--frames", str(frames),
+           "--threads", str(threads), "--out", out, "--cache", cache]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"scene {name} failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def table(records: list[dict]) -> str:
+    head = ("| scene | res | r (m) | frames | threads | total (s) | " + " | ".join(STAGES) +
+            " | deposits/s | active voxels | peak MB | paper | paper / ours | 2 / 1 threads |")
+    rows = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in records:
+        paper = f"{r['paper_seconds'] / 3600:.1f} h" if r["paper_seconds"] else "–"
+        ratio = f"{r['paper_ratio']:.0f}×" if r["paper_ratio"] else "–"
+        speedup = f"{r['speedup']:.2f}×" if r.get("speedup") else "–"
+        rows.append(f"| {r['scene']} | {r['resolution']}³ | {r['radius']:g} | {r['frames']} | {r['threads']} | "
+                    f"{r['seconds']:.2f} | " + " | ".join(f"{r['stages'][s]:.2f}" for s in STAGES) +
+                    f" | {r['deposits_per_second']:.0f} | {r['active_voxels']} | {r['peak_rss_mb']:.0f} | "
+                    f"{paper} | {ratio} | {speedup} |")
+    return "\n".join(rows) + "\n"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="snowbuild.bench", description=__doc__.split("\n")[0])
+    p.add_argument("--out", default="out/bench")
+    p.add_argument("--scenes", default="fig9,fig10,fig11,fig12")
+    p.add_argument("--frames", type=int, default=25)
+    p.add_argument("--threads", type=int, default=0, help="threads of the main run (0 = all cores)")
+    p.add_argument("--no-speedup", action="store_true", help="skip the one-thread run")
+    p.add_argument("--cache", default=None, help="where extracted meshes are kept")
+    p.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    out = os.path.abspath(args.out)
+    cache = args.cache or os.path.join(out, "meshes")
+    os.makedirs(out, exist_ok=True)
+    if args.child:
+        print(json.dumps(run_scene(args.child, args.frames, args.threads, out, cache)))
+        return 0
+    threads = args.threads or os.cpu_count() or 1
+    records = []
+    for name in args.scenes.split(","):
+        if name not in SCENES:
+            p.error(f"unknown scene {name!r}; scenes: {', '.join(SCENES)}")
+        record = _child(name, args.frames, threads, out, cache)
+        if not args.no_speedup and threads > 1:
+            single = _child(name, args.frames, 1, out, cache)
+            record["speedup"] = single["seconds"] / record["seconds"]
+            record["single_thread_seconds"] = single["seconds"]
+        records.append(record)
+        print(f"{name}: {record['seconds']:.2f} s on {threads} threads"
+              + (f", {record['speedup']:.2f}x faster than on 1" if record.get("speedup") else ""), flush=True)
+    text = table(records)
+    with open(os.path.join(out, "bench.md"), "w") as f:
+        f.write("# Snow Buildup benchmark\n\nStage times in seconds; the paper's times are Table 2 (one 2.0 GHz core).\n\n" + text)
+    with open(os.path.join(out, "bench.json"), "w") as f:
+        json.dump(records, f, indent=1)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,28 @@
+"""The benchmark harness runs (on a tiny scene); its timings are reported, never asserted."""
+
+import json
+import os
+import subprocess
+import sys
+
+
+def test_harness_writes_its_table_json_and_pictures(tmp_path):
+    out = tmp_path / "bench"
+    proc = subprocess.run([sys.executable, "-m", "snowbuild.bench", "--out", str(out), "--scenes", "tiny",
+                           "--frames", "2"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    records = json.loads((out / "bench.json").read_text())
+    assert [r["scene"] for r in records] == ["tiny"]
+    r = records[0]
+    assert r["frames"] == 2 and r["deposits"] > 0 and r["active_voxels"] > 0 and r["peak_rss_mb"] > 0
+    assert set(r["stages"]) == {"scan", "wind", "trace", "deposit", "reinit", "mesh", "write"}
+    assert r["stages"]["wind"] > 0  # the tiny scene has wind
+    assert "| tiny |" in (out / "bench.md").read_text()
+    assert (out / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert os.path.getsize(out / "tiny.vdb") > 0
+
+
+def test_unknown_scene_is_an_error(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "snowbuild.bench", "--out", str(tmp_path), "--scenes", "nope"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "unknown scene 'nope'" in proc.stderr

@@ -356,6 +356,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     // On a copy, so a cancel leaves the field of the last complete frame.
     std::shared_ptr<WindField> wind = updatedWind(*work, run.stats);
     run.context.wind = wind.get();
+    stage.lap();  // the solve is timed by itself (stats.wind.seconds), not as emission
 
     // The patch covers the scene's footprint and sits just above the current snow surface; in wind it
     // is widened upwind by the drift over the fall height (wind / v_t per metre of fall), so open

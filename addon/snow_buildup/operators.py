@@ -54,6 +54,16 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     def poll(cls, _context):
         return _no_bake_running(cls)
 
+    def _prepare(self, context):
+        """The bake job for the selection (or the cache, on Resume); None, reported, when there is none."""
+        try:
+            job, warnings = baking.prepare(context, self.resume)
+        except USER_ERRORS as error:
+            self.report({"ERROR"}, _error_text(error))
+            return None
+        self._report_warnings(warnings)
+        return job
+
     # ---- blocking: --background, scripts, the command line -----------------------------------------
 
     def execute(self, context):
@@ -65,12 +75,9 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
                 print(line, flush=True)
             wm.progress_update(job.fraction())
 
-        try:
-            job, warnings = baking.prepare(context, self.resume)
-        except USER_ERRORS as error:
-            self.report({"ERROR"}, _error_text(error))
+        job = self._prepare(context)
+        if job is None:
             return {"CANCELLED"}
-        self._report_warnings(warnings)
         wm.progress_begin(0.0, 1.0)
         try:
             job.run(progress)
@@ -81,12 +88,9 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     # ---- modal: the UI stays responsive while a worker thread bakes --------------------------------
 
     def invoke(self, context, _event):
-        try:
-            job, warnings = baking.prepare(context, self.resume)
-        except USER_ERRORS as error:
-            self.report({"ERROR"}, _error_text(error))
+        job = self._prepare(context)
+        if job is None:
             return {"CANCELLED"}
-        self._report_warnings(warnings)
         # The scene by name: a reference kept across events would dangle if the scene were deleted meanwhile.
         self._job, self._scene_name, self._shown, self._status = job, context.scene.name, False, None
         self._display_failed = False

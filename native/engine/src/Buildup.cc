@@ -14,8 +14,6 @@
 #include <tbb/parallel_for.h>
 
 #include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <cmath>
 #include <deque>
 #include <mutex>

@@ -61,6 +61,20 @@ openvdb::BBoxd activeWorldBox(const openvdb::FloatGrid& grid)
     return openvdb::BBoxd(grid.indexToWorld(box.min()), grid.indexToWorld(box.max()));
 }
 
+/// World-space box of the voxels inside a level set (phi < 0), half a voxel wider than their centres:
+/// the objects' own extent, without the narrow band around them (up to r + 2 voxels each side, where
+/// snow emitted would fall past the objects' edges).
+openvdb::BBoxd insideWorldBox(const openvdb::FloatGrid& grid)
+{
+    openvdb::CoordBBox box;
+    for (auto it = grid.cbeginValueOn(); it; ++it) {
+        if (*it < 0.0f) box.expand(it.getCoord());
+    }
+    if (box.empty()) return activeWorldBox(grid);
+    const double half = 0.5 * grid.voxelSize()[0];
+    return openvdb::BBoxd(grid.indexToWorld(box.min()) - Vec3d(half), grid.indexToWorld(box.max()) + Vec3d(half));
+}
+
 /// The package volume the settings emit.
 double packageVolume(const BuildupSettings& s) { return 4.0 / 3.0 * M_PI * std::pow(s.radius, 3); }
 
@@ -252,6 +266,7 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& set
     mSurface = mSolid->deepCopy();
     mSurface->setName("surface");
     checkGrids();
+    mObjectBox = insideWorldBox(*mSolid);
 }
 
 Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr surface,
@@ -265,6 +280,7 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr su
         throw InvalidInput("emission carry must lie in [0, 1), got " + std::to_string(carry));
     }
     checkGrids();
+    mObjectBox = insideWorldBox(*mSolid);
     if (mSettings.wind.speed > 0.0 && !windState.empty()) {
         mWind = std::make_shared<WindField>(activeWorldBox(*mSolid), mSettings.wind);
         mWind->importState(windState);
@@ -356,10 +372,10 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     run.context.wind = wind.get();
     stage.lap();  // the solve is timed by itself (stats.wind.seconds), not as emission
 
-    // The patch covers the scene's footprint and sits just above the current snow surface; in wind it
+    // The patch covers the objects' footprint and sits just above the current snow surface; in wind it
     // is widened upwind by the drift over the fall height (wind / v_t per metre of fall), so open
     // ground downwind receives the same snowfall as in still air.
-    const openvdb::BBoxd solidBox = activeWorldBox(*mSolid);
+    const openvdb::BBoxd& solidBox = mObjectBox;
     const openvdb::BBoxd surfaceBox = activeWorldBox(*work);
     const double patchZ = surfaceBox.max().z() + dx;
     const Vec3d drift = wind ? wind->globalWind() * ((patchZ - solidBox.min().z()) / mSettings.terminalSpeed)

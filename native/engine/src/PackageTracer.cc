@@ -14,6 +14,10 @@ using openvdb::Vec3d;
 
 constexpr double kGravity = 9.81;
 constexpr int kMaxNudges = 32;
+// After this many stable points in a row whose deposit test failed, smaller domains are tried too. A
+// package in a pit about its own size (between a bunny's feet, in the dent of an earlier deposit) fails
+// the full-size test at every point it can reach and used to slide there until it ran out of steps.
+constexpr int kShrinkAfterFailures = 4;
 
 /// A unit vector perpendicular to @a n.
 Vec3d anyPerpendicular(const Vec3d& n)
@@ -99,6 +103,7 @@ bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, Surfa
         }
         if (dmax <= tolerance) inside = true;
         else xi -= n * dmax;
+        if ((xs - xi).length() >= r) return false;  // the second test below would fail: stop early
     }
     if (!inside) return false;
     // The paper's second test reads |phi(x_i)| >= |x_s - x_i|, but for a distance field that holds with
@@ -126,6 +131,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
     // Start at terminal speed, carried by the air where it starts.
     Vec3d velocity = airAt(c, p.position) + Vec3d(0, 0, -c.settings->terminalSpeed);
     const double r = p.radius();
+    int failedTests = 0;  // consecutive stable points without room for a deposit
     while (p.steps < c.settings->maxSteps) {
         if (p.kind == PackageKind::Wind) {
             if (!fallUntilContact(p, velocity, c, probe, random)) {
@@ -153,10 +159,12 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         }
         const double theta = surfaceAngle(n.z());
         if (isStable(theta, c.angleOfRepose)) {
-            // FitVolume may shrink the domain where the full one finds no room (next to a sharp edge,
-            // where the boundary circle never gets inside): a small deposit plus a remainder beats
-            // sliding off.
-            const double smallest = c.settings->depositDomain == DepositDomain::FitVolume ? 1.5 * c.voxelSize : r;
+            // A smaller domain where the full one finds no room (next to a sharp edge, where the boundary
+            // circle never gets inside, or in a pit): a small deposit plus a remainder beats sliding off.
+            // FitVolume shrinks at once, the paper's rule only for a package that keeps failing.
+            const bool shrink = c.settings->depositDomain == DepositDomain::FitVolume ||
+                                failedTests >= kShrinkAfterFailures;
+            const double smallest = shrink ? 1.5 * c.voxelSize : r;
             for (double domain = depositRadius(p, theta, c); domain >= std::min(smallest, r); domain /= 1.5) {
                 if (findDepositSite(x, n, domain, c.voxelSize, probe, random, outcome.site)) {
                     outcome.site.angle = theta;
@@ -167,6 +175,9 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
                 }
             }
             ++outcome.skipped;
+            ++failedTests;
+        } else {
+            failedTests = 0;
         }
         // Unstable (or no room to deposit): slide one voxel along gravity in the tangent plane.
         p.position = x + downhill(n, random) * c.voxelSize;

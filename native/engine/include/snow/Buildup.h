@@ -116,6 +116,7 @@ private:
     int mFrame = 0;
     double mCarry = 0.0;
     std::shared_ptr<WindField> mWind;  ///< null in still air
+    openvdb::BBoxd mObjectBox;         ///< world box of phi_S < 0: where snow is emitted
 };
 
 /// Limit TBB's worker threads for all following engine calls; 0 restores the default (all cores).

@@ -14,10 +14,17 @@ def top_surface_height(level_set: LevelSet, xs, ys, z_range: tuple[float, float]
     """Height of the first surface met coming down from z_range[1] above each (x, y); NaN if none.
 
     Returns an array of shape (len(ys), len(xs)); the crossing is located by linear interpolation
-    between the two samples that bracket it.
+    between the two samples that bracket it. Sampled a few rows at a time, so memory stays bounded
+    (a 160 x 160 map through 2000 levels at once took 4.7 GB).
     """
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
     zs = np.arange(z_range[1], z_range[0] - dz, -dz)
+    rows_per_chunk = max(1, 2_000_000 // max(1, len(xs) * len(zs)))
+    return np.concatenate([_top_rows(level_set, xs, ys[i:i + rows_per_chunk], zs, dz)
+                           for i in range(0, len(ys), rows_per_chunk)], axis=0)
+
+
+def _top_rows(level_set: LevelSet, xs: np.ndarray, ys: np.ndarray, zs: np.ndarray, dz: float) -> np.ndarray:
     gx, gy, gz = np.meshgrid(xs, ys, zs, indexing="xy")
     phi = level_set.sample(np.stack([gx.ravel(), gy.ravel(), gz.ravel()], -1)).reshape(gx.shape)
     inside = phi <= 0.0

@@ -44,6 +44,21 @@ void forEachFace(const int n[3], F&& body)
     }
 }
 
+using Vec2d = openvdb::Vec2d;
+
+/// Two sums at once, as deterministicSum; @a term may also update element i (each is visited once).
+template<typename F>
+Vec2d deterministicSum2(std::size_t n, F&& term)
+{
+    return tbb::parallel_deterministic_reduce(
+        tbb::blocked_range<std::size_t>(0, n, 4096), Vec2d(0.0),
+        [&](const tbb::blocked_range<std::size_t>& r, Vec2d acc) {
+            for (std::size_t i = r.begin(); i != r.end(); ++i) acc += term(i);
+            return acc;
+        },
+        [](const Vec2d& a, const Vec2d& b) { return a + b; });
+}
+
 template<typename F>
 double parallelMax(std::size_t n, F&& term)
 {
@@ -209,7 +224,7 @@ double WindField::divergence(int i, int j, int k) const
            double(mFace[2][faceIndex(2, i, j, k + 1)]) - mFace[2][faceIndex(2, i, j, k)];
 }
 
-int WindField::project()
+int WindField::project(Accuracy accuracy)
 {
     // Unknowns: the free fluid cells. Boundary cells hold p = 0 (open to the global wind), solid faces
     // carry no flow (their terms drop out: a Neumann condition). Solve A p = -div with A the
@@ -253,22 +268,26 @@ int WindField::project()
     };
     apply(x, q);
     tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { r[u] = b[u] - q[u]; z[u] = r[u] / diag[u]; p[u] = z[u]; });
-    const double bnorm = std::sqrt(deterministicSum(n, [&](std::size_t u) { return b[u] * b[u]; }));
-    const double target = std::max(1e-5 * bnorm, 1e-9 * mSettings.speed);
+    // Targets on the residual (= the divergence left, in face-velocity units summed per cell).
+    const double exact = 1e-6 * mSettings.speed * std::sqrt(double(n));
+    double rr = deterministicSum(n, [&](std::size_t u) { return r[u] * r[u]; });
+    const double target = accuracy == Accuracy::Exact ? exact : std::max(exact, 1e-3 * std::sqrt(rr));
     double rz = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
     int it = 0;
     for (; it < 1000; ++it) {
-        if (std::sqrt(deterministicSum(n, [&](std::size_t u) { return r[u] * r[u]; })) <= target) break;
+        if (std::sqrt(rr) <= target) break;
         apply(p, q);
         const double alpha = rz / deterministicSum(n, [&](std::size_t u) { return p[u] * q[u]; });
-        tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) {
+        // One pass updates x, r, z and sums r.r and r.z (a fixed-split reduce: deterministic).
+        const Vec2d sums = deterministicSum2(n, [&](std::size_t u) {
             x[u] += alpha * p[u];
             r[u] -= alpha * q[u];
             z[u] = r[u] / diag[u];
+            return Vec2d(r[u] * r[u], r[u] * z[u]);
         });
-        const double rzNext = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
-        const double beta = rzNext / rz;
-        rz = rzNext;
+        rr = sums[0];
+        const double beta = sums[1] / rz;
+        rz = sums[1];
         tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { p[u] = z[u] + beta * p[u]; });
     }
     std::fill(mPressure.begin(), mPressure.end(), 0.0f);
@@ -301,7 +320,7 @@ WindSolveStats WindField::solve()
     WindSolveStats stats;
     resetFixedFaces();
     if (mSettings.speed > 0.0) {
-        stats.pressureIterations += project();  // first: potential flow around the solids, a good guess
+        stats.pressureIterations += project(Accuracy::Rough);  // first: potential flow around the solids
         const int iterations = mSolved ? mSettings.maxResolveIterations : mSettings.maxIterations;
         for (int it = 0; it < iterations; ++it) {
             const std::vector<float> before[3] = {mFace[0], mFace[1], mFace[2]};
@@ -312,7 +331,7 @@ WindSolveStats WindField::solve()
             }
             advect(mH / fastest);  // one cell per step at the fastest speed
             resetFixedFaces();
-            stats.pressureIterations += project();
+            stats.pressureIterations += project(Accuracy::Rough);
             double change = 0.0;
             for (int axis = 0; axis < 3; ++axis) {
                 change = std::max(change, parallelMax(mFace[axis].size(), [&](std::size_t f) {
@@ -326,6 +345,7 @@ WindSolveStats WindField::solve()
                 break;
             }
         }
+        stats.pressureIterations += project(Accuracy::Exact);
     } else {
         stats.converged = true;
     }

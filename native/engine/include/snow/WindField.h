@@ -88,7 +88,12 @@ private:
     void resetFixedFaces();
     double component(int axis, const openvdb::Vec3d& p) const;
     void advect(double dt);
-    int project();
+    /// How closely a projection solves for the pressure.
+    enum class Accuracy {
+        Rough,  ///< residual down by 1e3: inside the advection loop, whose next step disturbs it anyway
+        Exact,  ///< RMS divergence 1e-6 of the wind speed: the field the packages ride
+    };
+    int project(Accuracy accuracy);
     double divergence(int i, int j, int k) const;
 
     WindSettings mSettings;

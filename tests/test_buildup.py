@@ -178,8 +178,12 @@ def test_sheltered_ground_under_a_slab_gets_almost_no_snow():
     v, q = box((-0.75, -0.75, 0.5), (0.75, 0.75, 0.6))
     meshes.append(snowbuild.Mesh("slab", v, quads=q))
     sim = make_sim(meshes, 0.025, radius=0.03, snowfall=0.02, temperature=-5.0, seed=4)
-    for _ in range(5):
-        sim.run_frame()
+    grown_from = sim.surface.volume() - sim.solid.volume()
+    added = sum(sim.run_frame()["volume_added"] for _ in range(5))
+    # Thin snow on thin objects is where re-initialization loses volume (first-order upwinding lost 12%
+    # here, HJWENO5 3%).
+    grown = sim.surface.volume() - sim.solid.volume() - grown_from
+    assert grown == pytest.approx(added, rel=0.05)
     xs = np.linspace(-0.35, 0.35, 15)
     on_slab = snow_depth_map(sim.surface, sim.solid, xs, xs, (0.3, 1.2), 0.004)
     # Snow blown or hopping in from the edges reaches about 10 r under it: look beneath the middle.

@@ -107,10 +107,6 @@ std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& 
     }
     openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(*local);
     tracker.setNormCount(iterations);
-    // First-order upwinding: the raised voxels start within a fraction of a voxel of a distance (the
-    // shape's own), so a few first-order steps restore |grad phi| = 1 there; HJWENO5 cost twice as much
-    // (fig9: 1.28 s against 0.68 s of re-initialization over 10 frames) for no measurable change.
-    tracker.setSpatialScheme(openvdb::math::FIRST_BIAS);
     tracker.normalize(&changed.tree());
 
     for (auto leaf = changed.tree().cbeginLeaf(); leaf; ++leaf) {

@@ -9,6 +9,7 @@ add_library(snowengine STATIC
   engine/src/Buildup.cc
   engine/src/Deposit.cc
   engine/src/PackageTracer.cc
+  engine/src/PressureMultigrid.cc
   engine/src/DualLevelSet.cc
   engine/src/Interrupter.cc
   engine/src/Measure.cc
@@ -21,7 +22,9 @@ add_library(snowengine STATIC
 target_include_directories(snowengine PUBLIC engine/include)
 target_link_libraries(snowengine PUBLIC OpenVDB::openvdb TBB::tbb)
 target_compile_definitions(snowengine PRIVATE SNOWBUILD_VERSION="${PROJECT_VERSION}")
-target_compile_options(snowengine PRIVATE -Wall -Wextra)
+# -fno-semantic-interposition: the engine is built position-independent (for the module), and without
+# it GCC may not inline calls between its own functions (WindField::cell() took 12% of a wind solve).
+target_compile_options(snowengine PRIVATE -Wall -Wextra -fno-semantic-interposition)
 
 # ---- the Python module: one thin binding file ------------------------------------------------------
 # Blender and the tests use Debian's /usr/bin/python3 (3.11); a pyenv python3 on PATH must not win.

@@ -34,6 +34,14 @@ def test_divergence_free_in_fluid_cells(building_wind):
     assert stats["max_divergence"] < 1e-4 and field.max_divergence() == stats["max_divergence"]
 
 
+def test_multigrid_preconditioned_projections_take_few_iterations(building_wind):
+    _, stats = building_wind
+    # One projection per advection step, plus the first and the final exact one; Jacobi-preconditioned
+    # CG took ~75-110 iterations each.
+    projections = stats["iterations"] + 2
+    assert stats["pressure_iterations"] <= 15 * projections
+
+
 def test_no_flow_into_solid_cells(building_wind):
     field, _ = building_wind
     assert field.solid_face_flux() == 0.0

@@ -3,6 +3,8 @@
 #include "snow/Error.h"
 #include "snow/Measure.h"
 
+#include "PressureMultigrid.h"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -42,21 +44,6 @@ void forEachFace(const int n[3], F&& body)
                 for (int i = 0; i < nx; ++i) body(axis, i, j, k);
         });
     }
-}
-
-using Vec2d = openvdb::Vec2d;
-
-/// Two sums at once, as deterministicSum; @a term may also update element i (each is visited once).
-template<typename F>
-Vec2d deterministicSum2(std::size_t n, F&& term)
-{
-    return tbb::parallel_deterministic_reduce(
-        tbb::blocked_range<std::size_t>(0, n, 4096), Vec2d(0.0),
-        [&](const tbb::blocked_range<std::size_t>& r, Vec2d acc) {
-            for (std::size_t i = r.begin(); i != r.end(); ++i) acc += term(i);
-            return acc;
-        },
-        [](const Vec2d& a, const Vec2d& b) { return a + b; });
 }
 
 template<typename F>
@@ -228,7 +215,7 @@ int WindField::project(Accuracy accuracy)
 {
     // Unknowns: the free fluid cells. Boundary cells hold p = 0 (open to the global wind), solid faces
     // carry no flow (their terms drop out: a Neumann condition). Solve A p = -div with A the
-    // 7-point Laplacian, by conjugate gradients with a Jacobi preconditioner.
+    // 7-point Laplacian, by conjugate gradients preconditioned with a multigrid V-cycle.
     std::vector<std::size_t> unknown;
     std::vector<int> slot(mCell.size(), -1);
     for (int k = 1; k < mN[2] - 1; ++k)
@@ -266,8 +253,24 @@ int WindField::project(Accuracy accuracy)
             out[u] = s;
         });
     };
+    // The preconditioner: one multigrid V-cycle over the whole cell grid (unknowns scattered into it).
+    std::vector<_internal::PressureCell> kinds(mCell.size());
+    for (std::size_t c = 0; c < mCell.size(); ++c) {
+        kinds[c] = mCell[c] == Cell::Fluid ? _internal::PressureCell::Fluid
+                 : mCell[c] == Cell::Solid ? _internal::PressureCell::Solid : _internal::PressureCell::Open;
+    }
+    _internal::PressureMultigrid multigrid(mN, std::move(kinds));
+    std::vector<float> denseR(mCell.size(), 0.0f), denseZ;
+    auto precondition = [&]() {
+        tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { denseR[unknown[u]] = float(r[u]); });
+        multigrid.apply(denseR, denseZ);
+        tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { z[u] = denseZ[unknown[u]]; });
+    };
+
     apply(x, q);
-    tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { r[u] = b[u] - q[u]; z[u] = r[u] / diag[u]; p[u] = z[u]; });
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { r[u] = b[u] - q[u]; });
+    precondition();
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { p[u] = z[u]; });
     // Targets on the residual (= the divergence left, in face-velocity units summed per cell).
     const double exact = 1e-6 * mSettings.speed * std::sqrt(double(n));
     double rr = deterministicSum(n, [&](std::size_t u) { return r[u] * r[u]; });
@@ -278,16 +281,16 @@ int WindField::project(Accuracy accuracy)
         if (std::sqrt(rr) <= target) break;
         apply(p, q);
         const double alpha = rz / deterministicSum(n, [&](std::size_t u) { return p[u] * q[u]; });
-        // One pass updates x, r, z and sums r.r and r.z (a fixed-split reduce: deterministic).
-        const Vec2d sums = deterministicSum2(n, [&](std::size_t u) {
+        rr = deterministicSum(n, [&](std::size_t u) {
             x[u] += alpha * p[u];
             r[u] -= alpha * q[u];
-            z[u] = r[u] / diag[u];
-            return Vec2d(r[u] * r[u], r[u] * z[u]);
+            return r[u] * r[u];
         });
-        rr = sums[0];
-        const double beta = sums[1] / rz;
-        rz = sums[1];
+        if (std::sqrt(rr) <= target) { ++it; break; }
+        precondition();
+        const double rzNext = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
+        const double beta = rzNext / rz;
+        rz = rzNext;
         tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { p[u] = z[u] + beta * p[u]; });
     }
     std::fill(mPressure.begin(), mPressure.end(), 0.0f);

@@ -1,0 +1,169 @@
+#include "PressureMultigrid.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+
+namespace snow::_internal {
+
+namespace {
+
+constexpr int kSmoothingSweeps = 2;  // red-black pairs before and after the coarse correction
+constexpr int kCoarsestSweeps = 16;
+constexpr int kCoarsestCells = 4;    // stop coarsening at this many cells along the shortest axis
+
+/// The six neighbours' offsets of a cell in a level of @a n cells.
+struct Strides
+{
+    std::ptrdiff_t d[6];
+    explicit Strides(const int n[3])
+    {
+        const std::ptrdiff_t sy = n[0], sz = std::ptrdiff_t(n[0]) * n[1];
+        const std::ptrdiff_t values[6] = {-1, 1, -sy, sy, -sz, sz};
+        std::copy(values, values + 6, d);
+    }
+};
+
+} // namespace
+
+PressureMultigrid::PressureMultigrid(const int n[3], std::vector<PressureCell> cells)
+{
+    Level fine;
+    std::copy(n, n + 3, fine.n);
+    fine.cell = std::move(cells);
+    computeDiagonal(fine);
+    mLevels.push_back(std::move(fine));
+    while (std::min({mLevels.back().n[0], mLevels.back().n[1], mLevels.back().n[2]}) > kCoarsestCells) {
+        Level coarse = coarsen(mLevels.back());
+        if (std::none_of(coarse.cell.begin(), coarse.cell.end(), [](PressureCell c) { return c == PressureCell::Fluid; })) break;
+        mLevels.push_back(std::move(coarse));
+    }
+}
+
+void PressureMultigrid::computeDiagonal(Level& level)
+{
+    const std::size_t size = level.cell.size();
+    level.diag.assign(size, 0.0f);
+    level.x.assign(size, 0.0f);
+    level.b.assign(size, 0.0f);
+    level.r.assign(size, 0.0f);
+    const Strides s(level.n);
+    for (std::size_t c = 0; c < size; ++c) {
+        if (level.cell[c] != PressureCell::Fluid) continue;  // fluid cells never lie on the outer layer
+        int count = 0;
+        for (std::ptrdiff_t d : s.d) count += level.cell[std::size_t(std::ptrdiff_t(c) + d)] != PressureCell::Solid;
+        level.diag[c] = float(std::max(count, 1));
+    }
+}
+
+PressureMultigrid::Level PressureMultigrid::coarsen(const Level& fine)
+{
+    Level coarse;
+    for (int a = 0; a < 3; ++a) coarse.n[a] = (fine.n[a] + 1) / 2;
+    coarse.cell.assign(std::size_t(coarse.n[0]) * coarse.n[1] * coarse.n[2], PressureCell::Solid);
+    for (int k = 0; k < coarse.n[2]; ++k)
+        for (int j = 0; j < coarse.n[1]; ++j)
+            for (int i = 0; i < coarse.n[0]; ++i) {
+                bool open = false, fluid = false;
+                for (int c = 0; c < 8; ++c) {
+                    const int fi = 2 * i + (c & 1), fj = 2 * j + ((c >> 1) & 1), fk = 2 * k + ((c >> 2) & 1);
+                    if (fi >= fine.n[0] || fj >= fine.n[1] || fk >= fine.n[2]) continue;
+                    const PressureCell kind = fine.cell[fine.index(fi, fj, fk)];
+                    open |= kind == PressureCell::Open;
+                    fluid |= kind == PressureCell::Fluid;
+                }
+                // The coarse grid's outer layer covers the fine one's, which is Open: it stays Open.
+                const bool edge = i == 0 || j == 0 || k == 0 || i == coarse.n[0] - 1 || j == coarse.n[1] - 1 ||
+                                  k == coarse.n[2] - 1;
+                coarse.cell[coarse.index(i, j, k)] =
+                    open || edge ? PressureCell::Open : (fluid ? PressureCell::Fluid : PressureCell::Solid);
+            }
+    computeDiagonal(coarse);
+    return coarse;
+}
+
+void PressureMultigrid::smooth(Level& level, int colour)
+{
+    const Strides s(level.n);
+    tbb::parallel_for(1, level.n[2] - 1, [&](int k) {
+        for (int j = 1; j < level.n[1] - 1; ++j) {
+            for (int i = 1 + ((1 + j + k + colour) & 1); i < level.n[0] - 1; i += 2) {
+                const std::size_t c = level.index(i, j, k);
+                if (level.cell[c] != PressureCell::Fluid) continue;
+                float sum = level.b[c];
+                for (std::ptrdiff_t d : s.d) {
+                    const std::size_t nb = std::size_t(std::ptrdiff_t(c) + d);
+                    if (level.cell[nb] == PressureCell::Fluid) sum += level.x[nb];
+                }
+                level.x[c] = sum / level.diag[c];
+            }
+        }
+    });
+}
+
+void PressureMultigrid::residual(Level& level)
+{
+    const Strides s(level.n);
+    tbb::parallel_for(std::size_t(0), level.cell.size(), [&](std::size_t c) {
+        if (level.cell[c] != PressureCell::Fluid) {
+            level.r[c] = 0.0f;
+            return;
+        }
+        float ax = level.diag[c] * level.x[c];
+        for (std::ptrdiff_t d : s.d) {
+            const std::size_t nb = std::size_t(std::ptrdiff_t(c) + d);
+            if (level.cell[nb] == PressureCell::Fluid) ax -= level.x[nb];
+        }
+        level.r[c] = level.b[c] - ax;
+    });
+}
+
+void PressureMultigrid::vcycle(std::size_t l)
+{
+    Level& level = mLevels[l];
+    std::fill(level.x.begin(), level.x.end(), 0.0f);
+    if (l + 1 == mLevels.size()) {
+        for (int sweep = 0; sweep < kCoarsestSweeps; ++sweep) {  // red-black then black-red: symmetric
+            smooth(level, 0); smooth(level, 1); smooth(level, 1); smooth(level, 0);
+        }
+        return;
+    }
+    for (int sweep = 0; sweep < kSmoothingSweeps; ++sweep) { smooth(level, 0); smooth(level, 1); }
+    residual(level);
+    Level& coarse = mLevels[l + 1];
+    // Restriction: the coarse right-hand side is the children's residual sum / 2 (the mean, times the
+    // (2h)^2 / h^2 = 4 of the unscaled coarse stencil); a multiple of the prolongation's transpose.
+    tbb::parallel_for(0, coarse.n[2], [&](int k) {
+        for (int j = 0; j < coarse.n[1]; ++j)
+            for (int i = 0; i < coarse.n[0]; ++i) {
+                const std::size_t cc = coarse.index(i, j, k);
+                if (coarse.cell[cc] != PressureCell::Fluid) { coarse.b[cc] = 0.0f; continue; }
+                float sum = 0.0f;
+                for (int c = 0; c < 8; ++c) {
+                    const int fi = 2 * i + (c & 1), fj = 2 * j + ((c >> 1) & 1), fk = 2 * k + ((c >> 2) & 1);
+                    if (fi < level.n[0] && fj < level.n[1] && fk < level.n[2]) sum += level.r[level.index(fi, fj, fk)];
+                }
+                coarse.b[cc] = 0.5f * sum;
+            }
+    });
+    vcycle(l + 1);
+    // Prolongation: each fine fluid cell takes its parent's correction (piecewise constant).
+    tbb::parallel_for(0, level.n[2], [&](int k) {
+        for (int j = 0; j < level.n[1]; ++j)
+            for (int i = 0; i < level.n[0]; ++i) {
+                const std::size_t c = level.index(i, j, k);
+                if (level.cell[c] == PressureCell::Fluid) level.x[c] += coarse.x[coarse.index(i / 2, j / 2, k / 2)];
+            }
+    });
+    for (int sweep = 0; sweep < kSmoothingSweeps; ++sweep) { smooth(level, 1); smooth(level, 0); }
+}
+
+void PressureMultigrid::apply(const std::vector<float>& r, std::vector<float>& z)
+{
+    Level& fine = mLevels.front();
+    std::copy(r.begin(), r.end(), fine.b.begin());
+    vcycle(0);
+    z = fine.x;
+}
+
+} // namespace snow::_internal

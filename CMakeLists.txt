@@ -17,7 +17,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(SNOWBUILD_TESTS "Build the C++ unit tests" ON)
-option(SNOWBUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" OFF)
+option(SNOWBUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
 
 # Where the importable Python package is assembled: PYTHONPATH=<build>/python.
 set(SNOWBUILD_PYTHON_DIR "${CMAKE_BINARY_DIR}/python")

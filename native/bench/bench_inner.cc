@@ -1,0 +1,437 @@
+// Micro-benchmarks of the engine's inner operations (Google Benchmark), at the sizes a real run uses:
+// dx = 2 cm, packages of r = 5 cm, the half width Simulation::requiredHalfWidth() asks for.
+//
+//   BM_ApplyDeposit        one stable deposit on level ground (applyDeposit)
+//   BM_ReinitializeChanged the masked re-initialization after a full buffer of 128 deposits
+//   BM_ClosestPoint        a closest-point projection from near a sphere's surface
+//   BM_FallUntilContact    a wind package's fall, per step
+//   BM_TracePackage        whole traces of packages dropped on level ground, per step
+//   BM_FindDepositSite     the section 4.4 site test at a stable flat site
+//
+// All use real (wall) time, so rate counters agree with the time column and the re-initialization's TBB
+// workers count; on a busy machine that includes preemption, so compare medians of repetitions.
+// Timings live here (and in snowbuild.microbench), never in pass/fail tests: ctest only checks that the
+// benchmarks run and pass their own untimed sanity checks (micro_benchmarks_run).
+
+#include "Deposit.h"
+#include "Package.h"
+#include "PackageTracer.h"
+#include "SurfaceProbe.h"
+
+#include "snow/AngleOfRepose.h"
+#include "snow/Buildup.h"
+#include "snow/Mesh.h"
+#include "snow/ScanConvert.h"
+#include "snow/ShapeFunction.h"
+#include "snow/VdbFile.h"
+
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+namespace {
+
+using namespace snow;
+using namespace snow::_internal;
+using openvdb::Vec3d;
+using openvdb::Vec3s;
+
+constexpr double kVoxel = 0.02;        // m
+constexpr double kRadius = 0.05;       // package radius r (m), BuildupSettings' default
+constexpr double kGroundHalf = 1.25;   // a level 2.5 m x 2.5 m field ...
+constexpr double kGroundDepth = 0.2;   // ... 20 cm thick, its top at z = 0
+constexpr double kSiteHalf = 1.0;      // sites stay this far from the centre: off the field's edges
+constexpr double kSphereRadius = 0.5;  // m, centred on the origin
+
+/// Axis-aligned closed box with outward quads.
+Mesh box(const Vec3s& lo, const Vec3s& hi)
+{
+    Mesh m;
+    m.name = "ground";
+    for (int i = 0; i < 8; ++i) {
+        m.points.emplace_back(i & 1 ? hi[0] : lo[0], i & 2 ? hi[1] : lo[1], i & 4 ? hi[2] : lo[2]);
+    }
+    m.quads = {{0, 2, 3, 1}, {0, 1, 5, 4}, {0, 4, 6, 2}, {1, 3, 7, 5}, {2, 6, 7, 3}, {4, 5, 7, 6}};
+    return m;
+}
+
+/// UV sphere, closed and manifold (poles shared).
+Mesh sphere(double radius, int rings = 48, int segments = 96)
+{
+    Mesh m;
+    m.name = "sphere";
+    m.points.emplace_back(0.0f, 0.0f, float(radius));
+    for (int r = 1; r < rings; ++r) {
+        const double theta = M_PI * r / rings;
+        for (int s = 0; s < segments; ++s) {
+            const double phi = 2 * M_PI * s / segments;
+            m.points.emplace_back(radius * Vec3d(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
+                                                 std::cos(theta)));
+        }
+    }
+    m.points.emplace_back(0.0f, 0.0f, float(-radius));
+    const auto ring = [segments](int r, int s) { return openvdb::Index32(1 + (r - 1) * segments + s % segments); };
+    const openvdb::Index32 south = openvdb::Index32(m.points.size() - 1);
+    for (int s = 0; s < segments; ++s) {
+        m.triangles.emplace_back(0, ring(1, s), ring(1, s + 1));
+        m.triangles.emplace_back(south, ring(rings - 1, s + 1), ring(rings - 1, s));
+        for (int r = 1; r < rings - 1; ++r) {
+            m.quads.emplace_back(ring(r, s), ring(r + 1, s), ring(r + 1, s + 1), ring(r, s + 1));
+        }
+    }
+    return m;
+}
+
+ScanOptions scanOptions()
+{
+    ScanOptions o;
+    o.voxelSize = kVoxel;
+    o.halfWidthVoxels = Simulation::requiredHalfWidth(kRadius, kVoxel);
+    return o;
+}
+
+/// phi_S = phi_D of a level field without snow, with the trace context runFrame() would build for it.
+/// Built once (scan conversion takes a while) and shared, read-only, by every benchmark.
+struct Ground
+{
+    BuildupSettings settings;  // defaults: -5 C, r = 5 cm, alpha 0.8, bufferSize 128
+    openvdb::FloatGrid::Ptr grid;
+    TraceContext context;
+    double patchZ = 0.0;       // height of the emitter patch, as runFrame() places it
+
+    Ground()
+    {
+        settings.radius = kRadius;
+        grid = scanConvert({box(Vec3s(-kGroundHalf, -kGroundHalf, -kGroundDepth), Vec3s(kGroundHalf, kGroundHalf, 0))},
+                           scanOptions());
+        grid->setName("surface");
+        const openvdb::CoordBBox active = grid->evalActiveVoxelBoundingBox();
+        const Vec3d lo = grid->indexToWorld(active.min()), hi = grid->indexToWorld(active.max());
+        const double margin = 2.0 * settings.radius;
+        context.surface = grid.get();
+        context.settings = &settings;
+        context.angleOfRepose = angleOfRepose(settings.temperature);
+        context.voxelSize = kVoxel;
+        context.domain.lo = Vec3d(lo.x() - margin, lo.y() - margin, lo.z());
+        context.domain.hi = Vec3d(hi.x() + margin, hi.y() + margin, 0.0);
+        patchZ = hi.z() + kVoxel;
+    }
+    Ground(const Ground&) = delete;
+    Ground& operator=(const Ground&) = delete;
+};
+
+const Ground& ground()
+{
+    static const Ground g;
+    return g;
+}
+
+const openvdb::FloatGrid& sphereGrid()
+{
+    static const openvdb::FloatGrid::Ptr g = scanConvert({sphere(kSphereRadius)}, scanOptions());
+    return *g;
+}
+
+double packageVolume() { return 4.0 / 3.0 * M_PI * kRadius * kRadius * kRadius; }
+
+/// A uniformly random point of the site area on the ground's top, at z = 0.
+Vec3d randomGroundPoint(Random& random)
+{
+    return Vec3d((2.0 * random.uniform() - 1.0) * kSiteHalf, (2.0 * random.uniform() - 1.0) * kSiteHalf, 0.0);
+}
+
+/// The deposit site a trace finds at @a p on the ground: the closest point on phi_D, then section 4.4's
+/// test with the package sphere (DepositDomain::PackageSphere). Empty when there is none.
+std::optional<DepositSite> groundSite(const Ground& g, SurfaceProbe& probe, Vec3d p, std::uint64_t seed)
+{
+    Vec3d n;
+    if (!probe.closestPoint(p, n)) return std::nullopt;
+    Random random(seed);
+    DepositSite site;
+    if (!findDepositSite(p, n, kRadius, g.context.voxelSize, probe, random, site)) return std::nullopt;
+    site.angle = surfaceAngle(n.z());
+    site.radius = kRadius;
+    return site;
+}
+
+/// The stable shape at @a site, built as Buildup.cc's shapeAt() builds it.
+DepositShape shapeAt(const Ground& g, const DepositSite& site)
+{
+    DepositShape shape;
+    shape.centre = site.centre;
+    shape.normal = site.normal;
+    shape.profile.r = site.radius;
+    shape.profile.alpha = g.settings.alpha;
+    shape.profile.h = ShapeFunction::stableHeight(site.radius, site.angle, g.context.angleOfRepose);
+    shape.floor = (site.surfacePoint - site.centre).length() + g.context.voxelSize;
+    return shape;
+}
+
+/// @a count stable shapes at seeded random sites on the ground; empty when a site test failed.
+std::vector<DepositShape> groundShapes(const Ground& g, int count, std::uint64_t seed)
+{
+    SurfaceProbe probe(*g.grid);
+    Random random(seed);
+    std::vector<DepositShape> shapes;
+    for (int i = 0; i < count; ++i) {
+        const auto site = groundSite(g, probe, randomGroundPoint(random), mixSeed(seed, std::uint64_t(i)));
+        if (!site) return {};
+        shapes.push_back(shapeAt(g, *site));
+    }
+    return shapes;
+}
+
+/// Put back, leaf by leaf, what deposits (and a re-initialization) changed in @a work: every leaf the
+/// mask touches becomes the pristine leaf again, or the pristine tile where there was none, so the next
+/// deposit meets the original topology (it must allocate the leaves above the band again).
+void restore(openvdb::FloatGrid& work, const openvdb::FloatGrid& pristine, openvdb::MaskGrid& changed)
+{
+    using LeafT = openvdb::FloatTree::LeafNodeType;
+    const auto acc = pristine.getConstAccessor();
+    for (auto leaf = changed.tree().cbeginLeaf(); leaf; ++leaf) {
+        const openvdb::Coord origin = leaf->origin();
+        if (const LeafT* source = acc.probeConstLeaf(origin)) {
+            work.tree().addLeaf(new LeafT(*source));  // replaces the changed leaf
+        } else {
+            work.tree().addTile(1, origin, acc.getValue(origin), acc.isValueOn(origin));
+        }
+    }
+    changed.clear();
+}
+
+/// After the loop: the restores must have left @a work exactly as @a pristine, or the timings measured
+/// deposits on snow instead of on bare ground.
+bool sameAsPristine(const openvdb::FloatGrid& work, const openvdb::FloatGrid& pristine)
+{
+    return work.tree().leafCount() == pristine.tree().leafCount() &&
+           work.tree().activeVoxelCount() == pristine.tree().activeVoxelCount();
+}
+
+openvdb::MaskGrid::Ptr emptyMask(const openvdb::FloatGrid& like)
+{
+    auto mask = openvdb::MaskGrid::create(false);
+    mask->setTransform(like.transform().copy());
+    return mask;
+}
+
+// ---- 1. one deposit ------------------------------------------------------------------------------------
+
+/// One stable deposit on bare level ground per iteration. The sites lie on a 0.4 m lattice, farther
+/// apart than a deposit reaches (r + band = 15 cm), and are visited in turn; after each deposit the
+/// touched leaves are restored (untimed), so every deposit does the full work of a first one.
+void BM_ApplyDeposit(benchmark::State& state)
+{
+    const Ground& g = ground();
+    SurfaceProbe probe(*g.grid);
+    std::vector<DepositShape> shapes;
+    for (double x = -kSiteHalf; x <= kSiteHalf + 1e-9; x += 0.4) {
+        for (double y = -kSiteHalf; y <= kSiteHalf + 1e-9; y += 0.4) {
+            const auto site = groundSite(g, probe, Vec3d(x, y, 0.0), shapes.size());
+            if (!site) {
+                state.SkipWithError("no deposit site on the level ground");
+                return;
+            }
+            shapes.push_back(shapeAt(g, *site));
+        }
+    }
+    const openvdb::FloatGrid::Ptr work = g.grid->deepCopy();
+    const openvdb::MaskGrid::Ptr changed = emptyMask(*work);
+    std::size_t next = 0;
+    double added = 0.0, voxels = 0.0;
+    for (auto _ : state) {
+        added += applyDeposit(*work, *changed, shapes[next]);
+        state.PauseTiming();
+        voxels += double(changed->activeVoxelCount());
+        restore(*work, *g.grid, *changed);
+        next = (next + 1) % shapes.size();
+        state.ResumeTiming();
+    }
+    if (!sameAsPristine(*work, *g.grid)) state.SkipWithError("restoring the ground between deposits failed");
+    const double n = double(state.iterations());
+    state.counters["deposits/s"] = benchmark::Counter(n, benchmark::Counter::kIsRate);
+    state.counters["voxels"] = benchmark::Counter(voxels, benchmark::Counter::kAvgIterations);
+    state.counters["added_cm3"] = benchmark::Counter(added * 1e6, benchmark::Counter::kAvgIterations);
+    state.counters["shape_cm3"] = shapes[0].profile.volume() * 1e6;
+}
+BENCHMARK(BM_ApplyDeposit)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// ---- 2. the masked re-initialization after a full buffer ----------------------------------------------
+
+/// reinitializeChanged() after a full propagation buffer (BuildupSettings::bufferSize = 128 deposits)
+/// scattered over the ground, as runFrame() calls it. Applying the deposits and restoring the ground
+/// afterwards are untimed.
+void BM_ReinitializeChanged(benchmark::State& state)
+{
+    const Ground& g = ground();
+    const std::vector<DepositShape> shapes = groundShapes(g, g.settings.bufferSize, 7);
+    if (shapes.empty()) {
+        state.SkipWithError("no deposit site on the level ground");
+        return;
+    }
+    const openvdb::FloatGrid::Ptr work = g.grid->deepCopy();
+    const openvdb::MaskGrid::Ptr changed = emptyMask(*work);
+    double voxels = 0.0;
+    for (auto _ : state) {
+        state.PauseTiming();
+        for (const DepositShape& shape : shapes) applyDeposit(*work, *changed, shape);
+        state.ResumeTiming();
+        voxels += double(reinitializeChanged(*work, *changed));
+        state.PauseTiming();
+        restore(*work, *g.grid, *changed);  // the mask now covers the re-initialized voxels too
+        state.ResumeTiming();
+    }
+    if (!sameAsPristine(*work, *g.grid)) state.SkipWithError("restoring the ground between buffers failed");
+    state.counters["deposits"] = double(shapes.size());
+    state.counters["voxels"] = benchmark::Counter(voxels, benchmark::Counter::kAvgIterations);
+    state.counters["voxels/s"] = benchmark::Counter(voxels, benchmark::Counter::kIsRate);
+    state.counters["deposits/s"] = benchmark::Counter(double(shapes.size()) * double(state.iterations()),
+                                                      benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_ReinitializeChanged)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// ---- 3. a closest-point projection -----------------------------------------------------------------------
+
+/// SurfaceProbe::closestPoint() from seeded random points within r of a sphere's surface (where a
+/// package in contact, |phi| <= r, projects itself), visited in turn.
+void BM_ClosestPoint(benchmark::State& state)
+{
+    const openvdb::FloatGrid& grid = sphereGrid();
+    std::vector<Vec3d> points(4096);
+    Random random(11);
+    for (Vec3d& p : points) {
+        const double z = 2.0 * random.uniform() - 1.0, a = 2.0 * M_PI * random.uniform();
+        const double s = std::sqrt(1.0 - z * z);
+        p = Vec3d(s * std::cos(a), s * std::sin(a), z) * (kSphereRadius + (2.0 * random.uniform() - 1.0) * kRadius);
+    }
+    SurfaceProbe probe(grid);
+    std::size_t next = 0;
+    std::int64_t failed = 0;
+    for (auto _ : state) {
+        Vec3d x = points[next], n;
+        failed += !probe.closestPoint(x, n);
+        benchmark::DoNotOptimize(x);
+        benchmark::DoNotOptimize(n);
+        next = (next + 1) % points.size();
+    }
+    // Untimed check that the projections land on the surface.
+    double worst = 0.0;
+    for (Vec3d x : points) {
+        Vec3d n;
+        probe.closestPoint(x, n);
+        worst = std::max(worst, std::abs(x.length() - kSphereRadius));
+    }
+    if (failed > 0 || worst > 0.25 * kVoxel) state.SkipWithError("closest points missed the sphere");
+    state.counters["projections/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+    state.counters["max_error_mm"] = worst * 1e3;
+}
+BENCHMARK(BM_ClosestPoint)->Unit(benchmark::kNanosecond)->UseRealTime();
+
+// ---- 4. package steps ---------------------------------------------------------------------------------------
+
+/// Per-step counters for a loop that took @a steps steps in all.
+void stepCounters(benchmark::State& state, double steps)
+{
+    state.counters["steps"] = benchmark::Counter(steps, benchmark::Counter::kAvgIterations);
+    state.counters["steps/s"] = benchmark::Counter(steps, benchmark::Counter::kIsRate);
+    state.counters["s/step"] = benchmark::Counter(steps, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+
+/// A wind package at a seeded random point of the site area, @a height above the emitter patch.
+Package dropped(const Ground& g, Random& random, double height, std::uint64_t id)
+{
+    Package p;
+    p.position = randomGroundPoint(random) + Vec3d(0.0, 0.0, g.patchZ + height);
+    p.volume = packageVolume();
+    p.kind = PackageKind::Wind;
+    p.id = id;
+    return p;
+}
+
+/// fallUntilContact() of packages dropped 1 m above the patch in still air: the fall alone, per step.
+void BM_FallUntilContact(benchmark::State& state)
+{
+    const Ground& g = ground();
+    SurfaceProbe probe(*g.grid);
+    Random positions(3);
+    double steps = 0.0;
+    std::int64_t missed = 0;
+    for (auto _ : state) {
+        Package p = dropped(g, positions, 1.0, 0);
+        Vec3d velocity(0.0, 0.0, -g.settings.terminalSpeed);
+        Random random(p.id);
+        missed += !fallUntilContact(p, velocity, g.context, probe, random);
+        benchmark::DoNotOptimize(p.position);
+        steps += p.steps;
+    }
+    if (missed > 0) state.SkipWithError("a dropped package never reached the ground");
+    stepCounters(state, steps);
+}
+BENCHMARK(BM_FallUntilContact)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+/// Whole tracePackage() calls of packages dropped @a height above the emitter patch on the level ground:
+/// the fall, the closest-point projection, the stability test and the deposit-site test, per step.
+/// From the patch itself (height 0, where runFrame() emits) a trace takes only a few steps.
+void BM_TracePackage(benchmark::State& state, double height)
+{
+    const Ground& g = ground();
+    SurfaceProbe probe(*g.grid);
+    Random positions(5);
+    double steps = 0.0;
+    std::int64_t notDeposited = 0;
+    std::uint64_t id = 0;
+    for (auto _ : state) {
+        Package p = dropped(g, positions, height, mixSeed(5, id++));
+        const TraceOutcome outcome = tracePackage(p, g.context, probe);
+        notDeposited += outcome.end != TraceOutcome::End::Deposit;
+        benchmark::DoNotOptimize(outcome.site.centre);
+        steps += p.steps;
+    }
+    if (notDeposited > 0) state.SkipWithError("a package dropped on level ground did not deposit");
+    state.counters["packages/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+    stepCounters(state, steps);
+}
+BENCHMARK_CAPTURE(BM_TracePackage, from_patch, 0.0)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_TracePackage, from_1m_above, 1.0)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+/// findDepositSite() with the package sphere at stable flat sites (already on the surface, normal +Z).
+void BM_FindDepositSite(benchmark::State& state)
+{
+    const Ground& g = ground();
+    SurfaceProbe probe(*g.grid);
+    std::vector<Vec3d> points(1024), normals(points.size());
+    Random positions(9);
+    for (std::size_t i = 0; i < points.size(); ++i) {
+        points[i] = randomGroundPoint(positions);
+        if (!probe.closestPoint(points[i], normals[i])) {
+            state.SkipWithError("no closest point on the level ground");
+            return;
+        }
+    }
+    std::size_t next = 0;
+    std::int64_t failed = 0;
+    Random random(13);
+    for (auto _ : state) {
+        DepositSite site;
+        failed += !findDepositSite(points[next], normals[next], kRadius, g.context.voxelSize, probe, random, site);
+        benchmark::DoNotOptimize(site.centre);
+        next = (next + 1) % points.size();
+    }
+    if (failed > 0) state.SkipWithError("the site test failed on level ground");
+    state.counters["sites/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_FindDepositSite)->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+} // namespace
+
+int main(int argc, char** argv)
+{
+    snow::initializeOpenVdb();
+    benchmark::Initialize(&argc, argv);
+    if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+    benchmark::RunSpecifiedBenchmarks();
+    benchmark::Shutdown();
+    return 0;
+}

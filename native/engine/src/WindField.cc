@@ -92,6 +92,15 @@ WindField::WindField(const openvdb::BBoxd& scene, const WindSettings& settings) 
         mFace[axis].assign(n, float(mWind[axis]));
     }
     mPressure.assign(mCell.size(), 0.0f);
+    updateBuriedFaces();
+}
+
+void WindField::updateBuriedFaces()
+{
+    for (int axis = 0; axis < 3; ++axis) mBuried[axis].assign(mFace[axis].size(), 0);
+    forEachFace(mN, [&](int axis, int i, int j, int k) {
+        mBuried[axis][faceIndex(axis, i, j, k)] = insideSolid(axis, i, j, k);
+    });
 }
 
 WindField::Cell WindField::cell(int i, int j, int k) const { return mCell[cellIndex(i, j, k)]; }
@@ -119,6 +128,7 @@ bool WindField::classify(const openvdb::FloatGrid& surface)
             mCell[c] = next;
         }
     }
+    if (changed) updateBuriedFaces();
     return changed;
 }
 
@@ -164,13 +174,15 @@ double WindField::component(int axis, const Vec3d& p) const
     // Faces inside a solid (between two solid cells) carry nothing meaningful: leaving them out keeps
     // the air sliding along a wall (free slip) instead of slowing to zero a cell away from it.
     const std::vector<float>& f = mFace[axis];
+    const std::vector<std::uint8_t>& buried = mBuried[axis];
     double sum = 0.0, weights = 0.0;
     for (int corner = 0; corner < 8; ++corner) {
         const int d[3] = {corner & 1, (corner >> 1) & 1, (corner >> 2) & 1};
         const int i = i0[0] + d[0], j = i0[1] + d[1], k = i0[2] + d[2];
-        if (insideSolid(axis, i, j, k)) continue;
+        const std::size_t index = faceIndex(axis, i, j, k);
+        if (buried[index]) continue;
         const double w = (d[0] ? t[0] : 1 - t[0]) * (d[1] ? t[1] : 1 - t[1]) * (d[2] ? t[2] : 1 - t[2]);
-        sum += w * f[faceIndex(axis, i, j, k)];
+        sum += w * f[index];
         weights += w;
     }
     return weights > 1e-12 ? sum / weights : 0.0;
@@ -413,6 +425,7 @@ void WindField::importState(const openvdb::GridPtrVec& grids)
         const bool edge = i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1;
         mCell[cellIndex(i, j, k)] = v > 0.5f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
     });
+    updateBuriedFaces();
     mSolved = true;
 }
 

@@ -19,7 +19,8 @@ struct WindSettings
     double padding = 0.25;       ///< domain margin around the scene, as a fraction of its longest side
     double tolerance = 0.01;     ///< steady state: max velocity change per iteration / speed
     int maxIterations = 30;      ///< advection-projection iterations of the first solve
-    int maxResolveIterations = 8;  ///< of a warm-started re-solve (a wake behind a building never settles)
+    int maxResolveIterations = 4;  ///< of a warm-started re-solve (a wake behind a building never settles;
+                                   ///< the change per iteration stays ~0.04 after 4 or 8)
 };
 
 /// What a solve did.
@@ -85,6 +86,8 @@ private:
     Cell cell(int i, int j, int k) const;
     bool faceIsFree(int axis, int i, int j, int k) const;
     bool insideSolid(int axis, int i, int j, int k) const;
+    /// Cache insideSolid() per face: the advection samples 32 faces per face and per step.
+    void updateBuriedFaces();
     void resetFixedFaces();
     double component(int axis, const openvdb::Vec3d& p) const;
     void advect(double dt);
@@ -103,6 +106,7 @@ private:
     int mN[3] = {1, 1, 1};
     std::vector<Cell> mCell;
     std::vector<float> mFace[3];
+    std::vector<std::uint8_t> mBuried[3];  ///< per face: insideSolid(), see updateBuriedFaces()
     std::vector<float> mPressure;
     bool mSolved = false;
 };

@@ -41,9 +41,12 @@ void forEachRaisedVoxel(AccessorT& acc, double dx, float band, const DepositShap
         for (ijk[1] = lo[1]; ijk[1] <= hi[1]; ++ijk[1]) {
             for (ijk[2] = lo[2]; ijk[2] <= hi[2]; ++ijk[2]) {
                 const openvdb::Vec3d w = ijk.asVec3d() * dx - c;
-                if (w.lengthSqr() > reach * reach) continue;
-                const double phi = shapeDistance(w, shape);
+                const double d2 = w.lengthSqr();
+                if (d2 > reach * reach) continue;
                 const float old = acc.getValue(ijk);
+                // The shape's distance is at least the sphere's: most voxels are rejected on that alone.
+                if (std::sqrt(d2) - shape.profile.r >= double(old)) continue;
+                const double phi = shapeDistance(w, shape);
                 if (phi >= double(old)) continue;
                 body(ijk, old, float(std::max(phi, -double(band))));
             }

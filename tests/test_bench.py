@@ -9,15 +9,23 @@ import sys
 def test_harness_writes_its_table_json_and_pictures(tmp_path):
     out = tmp_path / "bench"
     proc = subprocess.run([sys.executable, "-m", "snowbuild.bench", "--out", str(out), "--scenes", "tiny",
-                           "--frames", "2"], capture_output=True, text=True, timeout=300)
+                           "--frames", "2", "--scaling", "24,48", "--scaling-frames", "1", "--no-micro",
+                           "--no-peer"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    records = json.loads((out / "bench.json").read_text())
+    report = json.loads((out / "bench.json").read_text())
+    records = report["scenes"]
     assert [r["scene"] for r in records] == ["tiny"]
     r = records[0]
     assert r["frames"] == 2 and r["deposits"] > 0 and r["active_voxels"] > 0 and r["peak_rss_mb"] > 0
     assert set(r["stages"]) == {"scan", "wind", "trace", "deposit", "reinit", "mesh", "write"}
     assert r["stages"]["wind"] > 0  # the tiny scene has wind
     assert "| tiny |" in (out / "bench.md").read_text()
+    # Scaling: the bunny at two resolutions; a finer grid has a wider band (in voxels) and more voxels.
+    coarse, fine = report["scaling"]
+    assert coarse["resolution"] < fine["resolution"] and coarse["frames"] == 1
+    assert fine["half_width"] > coarse["half_width"] and fine["active_voxels"] > coarse["active_voxels"]
+    assert 0.0 < fine["reinit_band_fraction"] <= 1.0 and fine["seconds_per_deposit"] > 0.0
+    assert f"| {fine['resolution']}³ |" in (out / "bench.md").read_text()
     assert (out / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert os.path.getsize(out / "tiny.vdb") > 0
 

@@ -1,10 +1,18 @@
 """The benchmark harness: the paper's four scenes (its Table 2 settings) timed stage by stage.
 
     python3 -m snowbuild.bench --out out/bench [--scenes fig9,fig12] [--frames 25] [--no-speedup]
+                               [--scaling 64,128,256,512 | --no-scaling] [--no-micro] [--no-peer]
 
-Each scene runs in a child process (so its peak memory is its own), on all threads and, for the
-speed-up ratio, again on one. Writes bench.md and bench.json (a table beside the paper's times) and a
-top-down snow-depth picture per scene. Timings live here, never in pass/fail tests.
+Four parts, each written into bench.md (Markdown) and bench.json:
+
+* the paper's four scenes (Table 2 settings), each in a child process (so its peak memory is its own), on
+  all threads and, for the speed-up ratio, again on one; a top-down snow-depth picture per scene;
+* scaling: the bunny scene at several resolutions (same packages, same snowfall), time per deposit and
+  per frame, and how much of the band each re-initialization touches;
+* the Google Benchmark micro-benchmarks of the inner operations (snowbuild.microbench);
+* the peer: Blender's Real Snow beside ours on the bunny and a slab on legs (snowbuild.peer).
+
+Timings live here, never in pass/fail tests.
 """
 
 from __future__ import annotations
@@ -65,14 +73,14 @@ def scene_fig10(cache):
     v, t, q = _scan_model("data/meshes/bunny00.off", cache, 0.8)
     pv, pt, pq = _box(1.2, 1.2, 0.05)
     meshes = [_mesh("bunny", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.025), "plane")]
-    return meshes, dict(voxel_size=1.2 / 128, radius=0.10, temperature=-5.0, snowfall=0.008), 3 * 3600
+    return meshes, dict(voxel_size=1.2 / 128, radius=0.10, temperature=-5.0, snowfall=0.03), 3 * 3600
 
 
 def scene_fig11(cache):
     v, t, q = _scan_model("data/meshes/armadillo.off", cache, 0.2)
     pv, pt, pq = _box(0.3, 0.3, 0.01)
     meshes = [_mesh("armadillo", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.005), "plane")]
-    return meshes, dict(voxel_size=0.3 / 256, radius=0.02, temperature=-5.0, snowfall=0.002), 4 * 3600
+    return meshes, dict(voxel_size=0.3 / 256, radius=0.02, temperature=-5.0, snowfall=0.004), 4 * 3600
 
 
 BUILDINGS = (((-2.5, -2.0, 1.0), (2.0, 2.0, 2.0)), ((1.0, 2.0, 0.75), (2.0, 2.5, 1.5)), ((2.5, -2.25, 1.25), (1.0, 1.5, 2.5)))
@@ -98,12 +106,15 @@ def scene_tiny(cache):
 
 SCENES = {"fig9": scene_fig9, "fig10": scene_fig10, "fig11": scene_fig11, "fig12": scene_fig12,
           "tiny": scene_tiny}
-STAGES = ("scan", "wind", "trace", "deposit", "reinit", "mesh", "write")
+STAGES = ("scan", "wind", "trace", "deposit", "reinit", "mesh", "write")  # "mesh" includes the snow layer
 
 
-def run_scene(name: str, frames: int, threads: int, out: str, cache: str) -> dict:
-    """Run one scene in this process and return its record."""
+def run_scene(name: str, frames: int, threads: int, out: str, cache: str, resolution: int = 0) -> dict:
+    """Run one scene in this process and return its record; @resolution > 0 overrides the scene's voxel
+    size (so many voxels across its 128-voxel extent), for the scaling runs."""
     meshes, values, paper_seconds = SCENES[name](cache)
+    if resolution:
+        values["voxel_size"] *= 128.0 / resolution
     _core.set_thread_count(threads)
     settings = _core.BuildupSettings()
     for key, value in values.items():
@@ -115,15 +126,20 @@ def run_scene(name: str, frames: int, threads: int, out: str, cache: str) -> dic
     solid = _core.scan_convert(meshes, dx, half_width=_core.required_half_width(settings.radius, dx))
     times["scan"] = time.perf_counter() - start
     sim = _core.Simulation(solid, settings)
-    deposits = 0
+    deposits = batches = reinit_voxels = 0
+    frame_seconds = []
     for _ in range(frames):
         stats = sim.run_frame()
         deposits += stats["deposits"]
+        batches += stats["batches"]
+        reinit_voxels += stats["reinit_voxels"]
+        frame_seconds.append(stats["time_total"])
         for stage in ("wind", "trace", "deposit", "reinit"):
             times[stage] += stats[f"time_{stage}"]
         times["trace"] += stats["time_emit"]
     t0 = time.perf_counter()
     snow = sim.snow_layer()
+    layer_seconds = time.perf_counter() - t0
     verts, _ = snow.to_mesh(adaptivity=0.0)
     times["mesh"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -135,19 +151,27 @@ def run_scene(name: str, frames: int, threads: int, out: str, cache: str) -> dic
     ys = np.linspace(lo[1], hi[1], 160)
     depth = snow_depth_map(sim.surface, sim.solid, xs, ys, (lo[2] - dx, hi[2] + 1.0), dx / 2)
     write_depth_png(os.path.join(out, f"{name}.png"), depth, scale=3)
+    band = sim.surface.active_voxel_count
     return {"scene": name, "frames": frames, "threads": threads, "voxel_size": dx,
-            "resolution": round(max(h - l for l, h in zip(lo, hi)) / dx), "radius": settings.radius,
+            # the requested resolution of a scaling run; else the voxels across the objects and their band
+            "resolution": resolution or round(max(h - l for l, h in zip(lo, hi)) / dx), "radius": settings.radius,
             "temperature": settings.temperature, "snowfall": settings.snowfall, "wind_speed": settings.wind_speed,
             "seconds": total, "stages": times, "deposits": deposits, "deposits_per_second": deposits / max(total, 1e-9),
-            "active_voxels": sim.surface.active_voxel_count, "snow_vertices": int(len(verts)),
+            "active_voxels": band, "snow_vertices": int(len(verts)),
+            "half_width": sim.solid.half_width, "snow_layer_voxels": snow.active_voxel_count,
+            "snow_layer_seconds": layer_seconds,
+            "seconds_per_frame": sum(frame_seconds) / max(frames, 1),
+            "seconds_per_deposit": (times["deposit"] + times["reinit"]) / max(deposits, 1),
+            "reinit_batches": batches, "reinit_voxels_per_batch": reinit_voxels / max(batches, 1),
+            "reinit_band_fraction": reinit_voxels / max(batches, 1) / max(band, 1),
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "paper_seconds": paper_seconds,
             "paper_ratio": (paper_seconds / total) if paper_seconds else None}
 
 
-def _child(name, frames, threads, out, cache) -> dict:
+def _child(name, frames, threads, out, cache, resolution=0) -> dict:
     cmd = [sys.executable, "-m", "snowbuild.bench", "--child", name, "--frames", str(frames),
-           "--threads", str(threads), "--out", out, "--cache", cache]
+           "--threads", str(threads), "--out", out, "--cache", cache, "--resolution", str(resolution)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"scene {name} failed:\n{proc.stderr}")
@@ -169,6 +193,36 @@ def table(records: list[dict]) -> str:
     return "\n".join(rows) + "\n"
 
 
+def scaling_table(records: list[dict]) -> str:
+    head = ("| bunny | half width (voxels) | frames | deposits | per frame (s) | per deposit (ms) | "
+            "band voxels | re-init voxels per batch | of the band | snow layer + mesh (s) | peak MB |")
+    rows = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in records:
+        rows.append(f"| {r['resolution']}³ | {r['half_width']:.0f} | {r['frames']} | {r['deposits']} | "
+                    f"{r['seconds_per_frame']:.3f} | {1e3 * r['seconds_per_deposit']:.2f} | {r['active_voxels']} | "
+                    f"{r['reinit_voxels_per_batch']:.0f} | {100 * r['reinit_band_fraction']:.2f}% | "
+                    f"{r['stages']['mesh']:.2f} | {r['peak_rss_mb']:.0f} |")
+    return "\n".join(rows) + "\n"
+
+
+def _micro(out: str, binary: str | None) -> tuple[list[dict], str]:
+    from . import microbench
+    try:
+        records = microbench.run(binary or microbench.default_binary(), out)
+    except RuntimeError as e:
+        return [], f"not run: {e}\n"
+    return records, microbench.table(records)
+
+
+def _peer(out: str, blender: str) -> tuple[list[dict], str]:
+    from . import peer
+    try:
+        records = peer.run(os.path.join(out, "peer"), blender=blender)
+    except RuntimeError as e:
+        return [], f"not run: {e}\n"
+    return records, peer.table(records)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="snowbuild.bench", description=__doc__.split("\n")[0])
     p.add_argument("--out", default="out/bench")
@@ -177,13 +231,21 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=0, help="threads of the main run (0 = all cores)")
     p.add_argument("--no-speedup", action="store_true", help="skip the one-thread run")
     p.add_argument("--cache", default=None, help="where extracted meshes are kept")
+    p.add_argument("--scaling", default="64,128,256,512", help="bunny resolutions of the scaling runs")
+    p.add_argument("--scaling-frames", type=int, default=10)
+    p.add_argument("--no-scaling", action="store_true")
+    p.add_argument("--no-micro", action="store_true", help="skip the Google Benchmark micro-benchmarks")
+    p.add_argument("--micro-binary", default=None, help="the snow_micro_bench binary (default: found)")
+    p.add_argument("--no-peer", action="store_true", help="skip Real Snow beside ours in Blender")
+    p.add_argument("--blender", default=os.environ.get("BLENDER", "blender"))
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--resolution", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     out = os.path.abspath(args.out)
     cache = args.cache or os.path.join(out, "meshes")
     os.makedirs(out, exist_ok=True)
     if args.child:
-        print(json.dumps(run_scene(args.child, args.frames, args.threads, out, cache)))
+        print(json.dumps(run_scene(args.child, args.frames, args.threads, out, cache, args.resolution)))
         return 0
     threads = args.threads or os.cpu_count() or 1
     records = []
@@ -199,11 +261,31 @@ def main(argv=None) -> int:
         print(f"{name}: {record['seconds']:.2f} s on {threads} threads"
               + (f", {record['speedup']:.2f}x faster than on 1" if record.get("speedup") else ""), flush=True)
     text = table(records)
+    report = {"scenes": records}
+    md = ["# Snow Buildup benchmark\n", "## The paper's scenes\n",
+          "Stage times in seconds; the paper's times are Table 2 (one 2.0 GHz core).\n", text]
+    if not args.no_scaling:
+        scaling = []
+        for n in (int(v) for v in args.scaling.split(",") if v):
+            scaling.append(_child("fig10", args.scaling_frames, threads, out, cache, n))
+            print(f"bunny {n}^3: {scaling[-1]['seconds_per_frame']:.3f} s per frame, "
+                  f"{scaling[-1]['peak_rss_mb']:.0f} MB peak", flush=True)
+        report["scaling"] = scaling
+        md += ["\n## Scaling (the bunny scene, r = 0.10 m)\n",
+               "Per deposit: deposit and re-initialization time over deposits. A re-initialization covers "
+               "the voxels a full buffer of deposits changed (plus their neighbours), not the band.\n",
+               scaling_table(scaling)]
+    if not args.no_micro:
+        report["micro"], micro_md = _micro(out, args.micro_binary)
+        md += ["\n## Inner operations (Google Benchmark, medians of 3)\n", micro_md]
+    if not args.no_peer:
+        report["peer"], peer_md = _peer(out, args.blender)
+        md += ["\n## Peer: Blender's Real Snow\n", peer_md]
     with open(os.path.join(out, "bench.md"), "w") as f:
-        f.write("# Snow Buildup benchmark\n\nStage times in seconds; the paper's times are Table 2 (one 2.0 GHz core).\n\n" + text)
+        f.write("\n".join(md))
     with open(os.path.join(out, "bench.json"), "w") as f:
-        json.dump(records, f, indent=1)
-    print(text)
+        json.dump(report, f, indent=1)
+    print("\n".join(md))
     return 0
 
 

@@ -143,9 +143,11 @@ struct Trial
 /// DepositDomain::FitVolume: the largest domain, between the package radius and kMaxDomain times it,
 /// whose raise adds no more than the package holds. The raise is measured (dry run), not predicted,
 /// since on bumpy snow much of a shape lies inside snow already there.
+constexpr double kMaxFitDomain = 2.5;  // FitVolume's widest domain, in package radii
+
 Trial fitDomain(const FrameRun& run, const Package& p, const DepositSite& first, SurfaceProbe& probe)
 {
-    constexpr double kMaxDomain = 2.5, kGrowth = 1.3;
+    constexpr double kMaxDomain = kMaxFitDomain, kGrowth = 1.3;
     constexpr int kBisections = 4;
     auto trial = [&](double radius) {
         Trial t;
@@ -178,31 +180,74 @@ Trial fitDomain(const FrameRun& run, const Package& p, const DepositSite& first,
     return lo;
 }
 
-/// Raise phi_D for package @a p at the stable site its trace found; returns the volume really added
-/// and sets @a lowest to where a remainder goes.
-double depositPackage(FrameRun& run, const Package& p, const DepositSite& traced, openvdb::MaskGrid& changed,
-                      openvdb::Vec3d& lowest)
+/// The raise of phi_D for package @a p at the stable site its trace found (the site FitVolume settles
+/// on replaces @a site). Reads only.
+DepositPlan planPackage(const FrameRun& run, const Package& p, DepositSite& site)
 {
-    DepositSite site = traced;
     DepositShape shape = shapeAt(run, site, site.radius);
     if (run.settings.depositDomain == DepositDomain::FitVolume) {
         SurfaceProbe probe(run.surface);  // phi_D with this batch's earlier deposits
-        const Trial fit = fitDomain(run, p, traced, probe);
+        const Trial fit = fitDomain(run, p, site, probe);
         if (fit.volume >= 0.0) {
             site = fit.site;
             shape = fit.shape;
         }
     }
-    const double added = applyDeposit(run.surface, changed, shape);
-    SurfaceProbe raised(run.surface);
-    lowest = liftToSurface(raised, site.lowest, site.normal);
-    return std::min(added, p.volume);
+    return planDeposit(run.surface, shape);
 }
 
-/// Apply a batch's outcomes in package order (deterministic), queueing remainders.
+/// One deposit of a batch, scheduled in a wave of deposits whose regions are disjoint.
+struct ScheduledDeposit
+{
+    std::size_t index = 0;     ///< in the batch
+    openvdb::CoordBBox region; ///< every voxel it may read or write
+    int wave = 0;
+    DepositSite site;
+    DepositPlan plan;
+    openvdb::Vec3d lowest{0.0}; ///< where its remainder goes
+};
+
+/// The voxels a deposit at @a site may read or write: the centre moves inwards by less than a domain
+/// radius, the shape reaches a domain radius further and rewrites the band around it, the remainder's
+/// lowest point lies a domain radius from the centre and is lifted back to the surface (at most about
+/// two more), plus the trilinear stencil.
+openvdb::CoordBBox influence(const FrameRun& run, const Package& p, const DepositSite& site)
+{
+    const double dx = run.context.voxelSize;
+    const double domain = run.settings.depositDomain == DepositDomain::FitVolume
+                              ? std::max(site.radius, kMaxFitDomain * p.radius()) : site.radius;
+    const double reach = 4.0 * domain + run.surface.background() + 2.0 * dx;
+    return openvdb::CoordBBox(openvdb::Coord::floor((site.surfacePoint - Vec3d(reach)) / dx),
+                              openvdb::Coord::floor((site.surfacePoint + Vec3d(reach)) / dx) + openvdb::Coord(1));
+}
+
+/// Each deposit goes one wave after the latest earlier deposit whose region it overlaps. So a wave's
+/// deposits neither see nor touch each other's voxels, and each still sees every earlier deposit it
+/// could see in package order: waves run in order give bit for bit the serial result on any number of
+/// threads.
+int assignWaves(std::vector<ScheduledDeposit>& deposits)
+{
+    int waves = 0;
+    for (std::size_t i = 0; i < deposits.size(); ++i) {
+        int wave = 0;
+        for (std::size_t j = 0; j < i; ++j) {
+            if (deposits[j].wave >= wave && deposits[j].region.hasOverlap(deposits[i].region)) {
+                wave = deposits[j].wave + 1;
+            }
+        }
+        deposits[i].wave = wave;
+        waves = std::max(waves, wave + 1);
+    }
+    return waves;
+}
+
+/// Apply a batch's outcomes as in package order, then queue remainders in package order. Per wave: plan
+/// the raises in parallel (reads only), write them serially (tree topology is not thread-safe), then
+/// lift the remainders to the raised surface in parallel (reads only).
 void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vector<TraceOutcome>& outcomes,
                 openvdb::MaskGrid& changed)
 {
+    std::vector<ScheduledDeposit> deposits;
     for (std::size_t i = 0; i < batch.size(); ++i) {
         const Package& p = batch[i];
         const TraceOutcome& o = outcomes[i];
@@ -215,8 +260,33 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
             run.stats.volumeLost += p.volume;
             continue;
         }
-        openvdb::Vec3d lowest;
-        const double added = depositPackage(run, p, o.site, changed, lowest);
+        ScheduledDeposit d;
+        d.index = i;
+        d.site = o.site;
+        d.region = influence(run, p, o.site);
+        deposits.push_back(std::move(d));
+    }
+    const int waves = assignWaves(deposits);
+    std::vector<ScheduledDeposit*> wave;
+    for (int w = 0; w < waves; ++w) {
+        wave.clear();
+        for (ScheduledDeposit& d : deposits) {
+            if (d.wave == w) wave.push_back(&d);
+        }
+        tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
+            wave[k]->plan = planPackage(run, batch[wave[k]->index], wave[k]->site);
+        });
+        for (const ScheduledDeposit* d : wave) applyPlan(run.surface, changed, d->plan);
+        tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
+            ScheduledDeposit& d = *wave[k];
+            SurfaceProbe raised(run.surface);
+            d.lowest = liftToSurface(raised, d.site.lowest, d.site.normal);
+            d.plan.writes = {};  // done with: free it now
+        });
+    }
+    for (const ScheduledDeposit& d : deposits) {
+        const Package& p = batch[d.index];
+        const double added = std::min(d.plan.added, p.volume);
         ++run.stats.deposits;
         run.stats.volumeAdded += added;
         const double remainder = p.volume - added;
@@ -225,7 +295,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
             continue;
         }
         Package next;
-        next.position = lowest;
+        next.position = d.lowest;
         next.volume = remainder;
         next.kind = PackageKind::Slide;
         next.id = mixSeed(p.id, std::uint64_t(p.steps));

@@ -2,6 +2,10 @@
 
 #include <openvdb/tools/LevelSetTracker.h>
 #include <openvdb/tools/Morphology.h>
+#include <openvdb/tree/LeafManager.h>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
@@ -67,18 +71,34 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     return added * dx * dx * dx;
 }
 
-double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape)
+DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape)
 {
     const double dx = surface.voxelSize()[0];
+    auto acc = surface.getConstAccessor();
+    DepositPlan plan;
+    forEachRaisedVoxel(acc, dx, surface.background(), shape, [&](const openvdb::Coord& ijk, float old, float updated) {
+        plan.added += insideFraction(updated, dx) - insideFraction(old, dx);
+        plan.writes.emplace_back(ijk, updated);
+    });
+    plan.added *= dx * dx * dx;
+    return plan;
+}
+
+void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan)
+{
     auto acc = surface.getAccessor();
     auto mask = changed.getAccessor();
-    double added = 0.0;
-    forEachRaisedVoxel(acc, dx, surface.background(), shape, [&](const openvdb::Coord& ijk, float old, float updated) {
-        added += insideFraction(updated, dx) - insideFraction(old, dx);
-        acc.setValue(ijk, updated);
+    for (const auto& [ijk, value] : plan.writes) {
+        acc.setValue(ijk, value);
         mask.setValueOn(ijk);
-    });
-    return added * dx * dx * dx;
+    }
+}
+
+double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape)
+{
+    const DepositPlan plan = planDeposit(surface, shape);
+    applyPlan(surface, changed, plan);
+    return plan.added;
 }
 
 std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations)
@@ -99,25 +119,36 @@ std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& 
     auto local = openvdb::FloatGrid::create(surface.background());
     local->setTransform(surface.transform().copy());
     local->setGridClass(openvdb::GRID_LEVEL_SET);
-    const auto acc = surface.getConstAccessor();
-    for (auto leaf = halo.cbeginLeaf(); leaf; ++leaf) {
-        const openvdb::Coord origin = leaf->origin();
-        if (const LeafT* source = acc.probeConstLeaf(origin)) {
-            local->tree().addLeaf(new LeafT(*source));
+    // Leaves are copied in parallel, then linked in serially (tree topology is not thread-safe).
+    std::vector<openvdb::Coord> origins;
+    origins.reserve(halo.leafCount());
+    for (auto leaf = halo.cbeginLeaf(); leaf; ++leaf) origins.push_back(leaf->origin());
+    std::vector<LeafT*> copies(origins.size(), nullptr);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, origins.size(), 16), [&](const tbb::blocked_range<std::size_t>& r) {
+        const auto acc = surface.getConstAccessor();
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            if (const LeafT* source = acc.probeConstLeaf(origins[i])) copies[i] = new LeafT(*source);
+        }
+    });
+    for (std::size_t i = 0; i < origins.size(); ++i) {
+        if (copies[i]) {
+            local->tree().addLeaf(copies[i]);
         } else {  // inside or outside a tile: keep its sign for the stencil
-            local->tree().addTile(1, origin, acc.getValue(origin), false);
+            local->tree().addTile(1, origins[i], surface.tree().getValue(origins[i]), false);
         }
     }
     openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(*local);
     tracker.setNormCount(iterations);
     tracker.normalize(&changed.tree());
 
-    for (auto leaf = changed.tree().cbeginLeaf(); leaf; ++leaf) {
-        LeafT* target = surface.tree().probeLeaf(leaf->origin());
-        const LeafT* source = local->tree().probeConstLeaf(leaf->origin());
-        if (!target || !source) continue;
-        for (auto it = leaf->cbeginValueOn(); it; ++it) target->setValueOnly(it.pos(), source->getValue(it.pos()));
-    }
+    // Back into phi_D, in parallel: each changed leaf is written by one task, and no leaf is added.
+    openvdb::tree::LeafManager<const openvdb::MaskTree> changedLeaves(changed.tree());
+    changedLeaves.foreach([&](const openvdb::MaskTree::LeafNodeType& leaf, std::size_t) {
+        LeafT* target = surface.tree().probeLeaf(leaf.origin());
+        const LeafT* source = local->tree().probeConstLeaf(leaf.origin());
+        if (!target || !source) return;
+        for (auto it = leaf.cbeginValueOn(); it; ++it) target->setValueOnly(it.pos(), source->getValue(it.pos()));
+    });
     return voxels;
 }
 

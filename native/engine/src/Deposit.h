@@ -8,6 +8,9 @@
 
 #include <openvdb/openvdb.h>
 
+#include <utility>
+#include <vector>
+
 namespace snow::_internal {
 
 /// One deposit: F_s about the axis through @a centre along @a normal, bounded by the sphere of radius
@@ -25,9 +28,21 @@ struct DepositShape
 /// The volume (m^3) that applyDeposit() would add, without changing anything.
 double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
 
-/// Union phi_D with the deposit solid, writing only voxels within the band of the new surface; marks
-/// every written voxel in @a changed and returns the volume really added (m^3), measured on phi_D with
-/// a one-voxel smeared Heaviside before and after.
+/// What one deposit changes: the voxels it lowers with their new values, and the volume that adds.
+struct DepositPlan
+{
+    std::vector<std::pair<openvdb::Coord, float>> writes;
+    double added = 0.0;  ///< m^3, measured on phi_D with a one-voxel smeared Heaviside before and after
+};
+
+/// Plan the union of phi_D with the deposit solid, writing only voxels within the band of the new
+/// surface. Reads only, so deposits far apart are planned in parallel.
+DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
+
+/// Write a plan into phi_D, marking every written voxel in @a changed.
+void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan);
+
+/// planDeposit() then applyPlan(); returns the volume really added (m^3).
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);
 
 /// Re-initialize (solve |grad phi| = 1 for) only the voxels in @a changed, grown by one voxel, with

@@ -96,6 +96,17 @@ def test_flat_ground_depth_is_uniform_and_matches_snowfall(flat_run):
     assert depth.mean() < expected
 
 
+def test_snow_layer_holds_the_snow_and_drops_the_bare_band(flat_run):
+    sim, _, _ = flat_run
+    layer = snowbuild.DualLevelSet(sim.solid, sim.surface).snow_layer()
+    # Where the layer lies on the ground, phi_D - phi_S only touches zero: a smeared-Heaviside volume
+    # counts up to half a voxel of the ground's top (2.5 m x 2.5 m) as snow.
+    excess = layer.volume() - (sim.surface.volume() - sim.solid.volume())
+    assert 0.0 <= excess <= 0.5 * sim.surface.voxel_size * 2.5**2
+    # The slab's underside and sides carry no snow: their band is not part of the layer.
+    assert layer.active_voxel_count < 0.8 * sim.surface.active_voxel_count
+
+
 def test_flat_ground_measured_volume_tracks_emitted_minus_lost(flat_run):
     _, stats, changes = flat_run
     for s, change in zip(stats, changes):

@@ -41,9 +41,10 @@ DUMP = textwrap.dedent("""
         entry = {"meta": {k: v for k, v in meta.items() if isinstance(v, (int, float, str, bool))}, "grids": {}}
         for g in grids:
             lo, hi = g.evalActiveVoxelBoundingBox()
-            shape = tuple(h - l + 1 for l, h in zip(lo, hi))
+            shape = tuple(max(h - l + 1, 0) for l, h in zip(lo, hi))  # no snow yet: an empty layer
             a = np.zeros(shape, np.float32)
-            g.copyToArray(a, ijk=lo)
+            if a.size:
+                g.copyToArray(a, ijk=lo)
             entry["grids"][g.name] = {"class": g.gridClass, "active": g.activeVoxelCount(), "bbox": [lo, hi],
                                       "sha": hashlib.sha256(a.tobytes()).hexdigest(), "voxel": g.transform.voxelSize()[0]}
         out[path] = entry

@@ -106,6 +106,7 @@ def test_dual_level_set_starts_without_snow(sphere_level_set):
     snow = dual.snow_layer()
     assert snow.name == "snow"
     assert snow.min_value() >= 0.0  # no voxel inside: the layer is empty
+    assert snow.active_voxel_count == 0  # it follows the snow, not the objects' band
     verts, tris = snow.to_mesh()
     assert len(tris) == 0
     # The inputs stay intact.

@@ -195,13 +195,13 @@ def table(records: list[dict]) -> str:
 
 def scaling_table(records: list[dict]) -> str:
     head = ("| bunny | half width (voxels) | frames | deposits | per frame (s) | per deposit (ms) | "
-            "band voxels | re-init voxels per batch | of the band | snow layer + mesh (s) | peak MB |")
+            "band voxels | re-init voxels per batch | of the band | snow layer voxels | snow layer + mesh (s) | peak MB |")
     rows = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in records:
         rows.append(f"| {r['resolution']}³ | {r['half_width']:.0f} | {r['frames']} | {r['deposits']} | "
                     f"{r['seconds_per_frame']:.3f} | {1e3 * r['seconds_per_deposit']:.2f} | {r['active_voxels']} | "
                     f"{r['reinit_voxels_per_batch']:.0f} | {100 * r['reinit_band_fraction']:.2f}% | "
-                    f"{r['stages']['mesh']:.2f} | {r['peak_rss_mb']:.0f} |")
+                    f"{r['snow_layer_voxels']} | {r['stages']['mesh']:.2f} | {r['peak_rss_mb']:.0f} |")
     return "\n".join(rows) + "\n"
 
 
@@ -273,7 +273,8 @@ def main(argv=None) -> int:
         report["scaling"] = scaling
         md += ["\n## Scaling (the bunny scene, r = 0.10 m)\n",
                "Per deposit: deposit and re-initialization time over deposits. A re-initialization covers "
-               "the voxels a full buffer of deposits changed (plus their neighbours), not the band.\n",
+               "the voxels a full buffer of deposits changed (plus their neighbours), not the band; the snow "
+               "layer (what is meshed and written) keeps only the leaves with snow and their neighbours.\n",
                scaling_table(scaling)]
     if not args.no_micro:
         report["micro"], micro_md = _micro(out, args.micro_binary)

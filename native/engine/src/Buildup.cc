@@ -140,11 +140,11 @@ struct Trial
     double volume = -1.0;  ///< < 0: no deposit site for this radius
 };
 
+constexpr double kMaxFitDomain = 2.5;  // FitVolume's widest domain, in package radii
+
 /// DepositDomain::FitVolume: the largest domain, between the package radius and kMaxDomain times it,
 /// whose raise adds no more than the package holds. The raise is measured (dry run), not predicted,
 /// since on bumpy snow much of a shape lies inside snow already there.
-constexpr double kMaxFitDomain = 2.5;  // FitVolume's widest domain, in package radii
-
 Trial fitDomain(const FrameRun& run, const Package& p, const DepositSite& first, SurfaceProbe& probe)
 {
     constexpr double kMaxDomain = kMaxFitDomain, kGrowth = 1.3;
@@ -223,8 +223,9 @@ openvdb::CoordBBox influence(const FrameRun& run, const Package& p, const Deposi
 
 /// Each deposit goes one wave after the latest earlier deposit whose region it overlaps. So a wave's
 /// deposits neither see nor touch each other's voxels, and each still sees every earlier deposit it
-/// could see in package order: waves run in order give bit for bit the serial result on any number of
-/// threads.
+/// could see in package order: the waves give the result of applying the deposits one by one. The
+/// schedule depends on the batch alone and no phase writes while another reads, so the snow is the same
+/// on any number of threads.
 int assignWaves(std::vector<ScheduledDeposit>& deposits)
 {
     int waves = 0;

@@ -11,7 +11,7 @@ world-space vertices, identity matrices):
 
 * ``bunny``: ``snowbuild.bench.scene_fig10``'s geometry (CGAL's bunny, 0.8 m high, on a 1.2 x 1.2 x 0.05 m
   plate, from ``bench._scan_model`` and ``scene._box``) and its settings (voxel 1.2/128 m, r = 0.10 m,
-  -5 degC, 0.008 m of snow per frame), 25 frames as the benchmark runs it.
+  -5 degC, the benchmark's snowfall per frame), 25 frames as the benchmark runs it.
 * ``slab``: ``tests/test_buildup.py::test_sheltered_ground_under_a_slab_gets_almost_no_snow``: a 2.8 x
   2.8 x 0.2 m ground slab (top at z = 0), four 0.1 x 0.1 x 0.5 m legs at (+-0.6, +-0.6) and a 1.5 x 1.5 x
   0.1 m slab on them (z 0.5..0.6), with the test's settings: voxel 0.025 m, r = 0.03 m, 0.02 m/frame, -5

@@ -485,6 +485,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     openvdb::MaskGrid changed(false);
     changed.setTransform(work->transform().copy());
     std::int64_t pending = 0;
+    MaskedReinitializer reinitialize(*work);
     while (!run.queue.empty()) {
         const std::size_t n = std::min<std::size_t>(run.queue.size(), std::size_t(mSettings.bufferSize));
         batch.assign(run.queue.begin(), run.queue.begin() + std::ptrdiff_t(n));
@@ -498,7 +499,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         run.stats.timeDeposit += stage.lap();
 
         if (pending >= mSettings.bufferSize || run.queue.empty()) {
-            run.stats.reinitVoxels += std::int64_t(reinitializeChanged(*work, changed));
+            run.stats.reinitVoxels += std::int64_t(reinitialize(*work, changed));
             changed.clear();
             pending = 0;
             ++run.stats.batches;

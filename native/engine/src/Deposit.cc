@@ -101,7 +101,44 @@ double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, con
     return plan.added;
 }
 
-std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations)
+namespace {
+
+/// Origins of the leaves holding @a changed's voxels and every voxel within @a reach of them (the
+/// WENO stencil's), found leaf by leaf: a neighbour leaf is needed only on the sides where active voxels
+/// lie within @a reach of the leaf's face.
+std::vector<openvdb::Coord> haloLeaves(const openvdb::MaskTree& changed, int reach)
+{
+    constexpr int dim = int(openvdb::MaskTree::LeafNodeType::DIM);
+    std::vector<openvdb::Coord> origins;
+    for (auto leaf = changed.cbeginLeaf(); leaf; ++leaf) {
+        openvdb::CoordBBox active;  // empty; expanded to the leaf's active voxels
+        leaf->evalActiveBoundingBox(active, true);
+        if (active.empty()) continue;
+        const openvdb::Coord o = leaf->origin();
+        int lo[3], hi[3];
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = active.min()[a] - o[a] < reach ? -1 : 0;
+            hi[a] = o[a] + dim - 1 - active.max()[a] < reach ? 1 : 0;
+        }
+        for (int i = lo[0]; i <= hi[0]; ++i)
+            for (int j = lo[1]; j <= hi[1]; ++j)
+                for (int k = lo[2]; k <= hi[2]; ++k) origins.push_back(o.offsetBy(i * dim, j * dim, k * dim));
+    }
+    std::sort(origins.begin(), origins.end());
+    origins.erase(std::unique(origins.begin(), origins.end()), origins.end());
+    return origins;
+}
+
+} // namespace
+
+MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations)
+    : mLocal(openvdb::FloatGrid::create(surface.background())), mIterations(iterations)
+{
+    mLocal->setTransform(surface.transform().copy());
+    mLocal->setGridClass(openvdb::GRID_LEVEL_SET);
+}
+
+std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed)
 {
     using LeafT = openvdb::FloatTree::LeafNodeType;
     if (changed.tree().empty()) return 0;
@@ -112,17 +149,14 @@ std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& 
     const std::size_t voxels = changed.tree().activeVoxelCount();
 
     // LevelSetTracker::normalize(mask) walks and double-buffers every leaf of the grid it is given, on
-    // every call. So it is given a grid holding only the changed leaves plus a halo for its WENO stencil;
-    // the cost then follows the changed region, not the whole band (and a frame has many batches).
-    openvdb::MaskTree halo(changed.tree());
-    openvdb::tools::dilateActiveValues(halo, 3, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
-    auto local = openvdb::FloatGrid::create(surface.background());
-    local->setTransform(surface.transform().copy());
-    local->setGridClass(openvdb::GRID_LEVEL_SET);
+    // every call. So it is given a grid holding only the changed leaves plus a halo for its WENO stencil
+    // (3 voxels); the cost then follows the changed region, not the whole band. The last call's leaves
+    // go; its upper nodes and tiles stay (a tile is read only where this call sets it again).
+    std::vector<LeafT*> stale;
+    mLocal->tree().stealNodes(stale, surface.background(), false);
+    for (LeafT* leaf : stale) delete leaf;
+    const std::vector<openvdb::Coord> origins = haloLeaves(changed.tree(), 3);
     // Leaves are copied in parallel, then linked in serially (tree topology is not thread-safe).
-    std::vector<openvdb::Coord> origins;
-    origins.reserve(halo.leafCount());
-    for (auto leaf = halo.cbeginLeaf(); leaf; ++leaf) origins.push_back(leaf->origin());
     std::vector<LeafT*> copies(origins.size(), nullptr);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, origins.size(), 16), [&](const tbb::blocked_range<std::size_t>& r) {
         const auto acc = surface.getConstAccessor();
@@ -130,26 +164,32 @@ std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& 
             if (const LeafT* source = acc.probeConstLeaf(origins[i])) copies[i] = new LeafT(*source);
         }
     });
+    auto& local = mLocal->tree();
     for (std::size_t i = 0; i < origins.size(); ++i) {
         if (copies[i]) {
-            local->tree().addLeaf(copies[i]);
+            local.addLeaf(copies[i]);
         } else {  // inside or outside a tile: keep its sign for the stencil
-            local->tree().addTile(1, origins[i], surface.tree().getValue(origins[i]), false);
+            local.addTile(1, origins[i], surface.tree().getValue(origins[i]), false);
         }
     }
-    openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(*local);
-    tracker.setNormCount(iterations);
+    openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(*mLocal);
+    tracker.setNormCount(mIterations);
     tracker.normalize(&changed.tree());
 
     // Back into phi_D, in parallel: each changed leaf is written by one task, and no leaf is added.
     openvdb::tree::LeafManager<const openvdb::MaskTree> changedLeaves(changed.tree());
     changedLeaves.foreach([&](const openvdb::MaskTree::LeafNodeType& leaf, std::size_t) {
         LeafT* target = surface.tree().probeLeaf(leaf.origin());
-        const LeafT* source = local->tree().probeConstLeaf(leaf.origin());
+        const LeafT* source = local.probeConstLeaf(leaf.origin());
         if (!target || !source) return;
         for (auto it = leaf.cbeginValueOn(); it; ++it) target->setValueOnly(it.pos(), source->getValue(it.pos()));
     });
     return voxels;
+}
+
+std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations)
+{
+    return MaskedReinitializer(surface, iterations)(surface, changed);
 }
 
 } // namespace snow::_internal

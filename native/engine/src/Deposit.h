@@ -45,8 +45,25 @@ void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const De
 /// planDeposit() then applyPlan(); returns the volume really added (m^3).
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);
 
-/// Re-initialize (solve |grad phi| = 1 for) only the voxels in @a changed, grown by one voxel, with
-/// @a iterations pseudo-time steps. Returns the number of voxels re-initialized.
+/// Re-initializes (solves |grad phi| = 1 for) only the voxels a batch of deposits changed, grown by one
+/// voxel. Keeps its scratch grid from call to call: a fresh grid's upper tree nodes are large zeroed
+/// tables, and allocating them for every buffer of deposits cost about a quarter of the work.
+class MaskedReinitializer
+{
+public:
+    /// For level sets with @a surface's transform and background.
+    explicit MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations = 3);
+
+    /// Re-initialize the voxels of @a surface in @a changed (which is grown and clipped in place) with
+    /// the pseudo-time steps given at construction; returns the number of voxels re-initialized.
+    std::size_t operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed);
+
+private:
+    openvdb::FloatGrid::Ptr mLocal;
+    int mIterations;
+};
+
+/// One MaskedReinitializer call, for a single batch.
 std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations = 3);
 
 } // namespace snow::_internal

@@ -5,8 +5,9 @@
 find_package(benchmark REQUIRED)
 
 add_executable(snow_micro_bench bench_inner.cc)
-# The inner operations are internal (snow::_internal, declared in engine/src).
-target_include_directories(snow_micro_bench PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/../engine/src")
+# The inner operations are internal (snow::_internal, declared in engine/src); the test meshes are shared.
+target_include_directories(snow_micro_bench PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/../engine/src"
+                                                    "${CMAKE_CURRENT_SOURCE_DIR}/../tests")
 target_link_libraries(snow_micro_bench PRIVATE snowengine benchmark::benchmark)
 target_compile_options(snow_micro_bench PRIVATE -Wall -Wextra)
 set_target_properties(snow_micro_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/native/bench")

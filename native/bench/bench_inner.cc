@@ -17,6 +17,7 @@
 #include "Package.h"
 #include "PackageTracer.h"
 #include "SurfaceProbe.h"
+#include "TestMeshes.h"  // native/tests: the same procedural meshes as the unit tests
 
 #include "snow/AngleOfRepose.h"
 #include "snow/Buildup.h"
@@ -46,45 +47,6 @@ constexpr double kGroundDepth = 0.2;   // ... 20 cm thick, its top at z = 0
 constexpr double kSiteHalf = 1.0;      // sites stay this far from the centre: off the field's edges
 constexpr double kSphereRadius = 0.5;  // m, centred on the origin
 
-/// Axis-aligned closed box with outward quads.
-Mesh box(const Vec3s& lo, const Vec3s& hi)
-{
-    Mesh m;
-    m.name = "ground";
-    for (int i = 0; i < 8; ++i) {
-        m.points.emplace_back(i & 1 ? hi[0] : lo[0], i & 2 ? hi[1] : lo[1], i & 4 ? hi[2] : lo[2]);
-    }
-    m.quads = {{0, 2, 3, 1}, {0, 1, 5, 4}, {0, 4, 6, 2}, {1, 3, 7, 5}, {2, 6, 7, 3}, {4, 5, 7, 6}};
-    return m;
-}
-
-/// UV sphere, closed and manifold (poles shared).
-Mesh sphere(double radius, int rings = 48, int segments = 96)
-{
-    Mesh m;
-    m.name = "sphere";
-    m.points.emplace_back(0.0f, 0.0f, float(radius));
-    for (int r = 1; r < rings; ++r) {
-        const double theta = M_PI * r / rings;
-        for (int s = 0; s < segments; ++s) {
-            const double phi = 2 * M_PI * s / segments;
-            m.points.emplace_back(radius * Vec3d(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
-                                                 std::cos(theta)));
-        }
-    }
-    m.points.emplace_back(0.0f, 0.0f, float(-radius));
-    const auto ring = [segments](int r, int s) { return openvdb::Index32(1 + (r - 1) * segments + s % segments); };
-    const openvdb::Index32 south = openvdb::Index32(m.points.size() - 1);
-    for (int s = 0; s < segments; ++s) {
-        m.triangles.emplace_back(0, ring(1, s), ring(1, s + 1));
-        m.triangles.emplace_back(south, ring(rings - 1, s + 1), ring(rings - 1, s));
-        for (int r = 1; r < rings - 1; ++r) {
-            m.quads.emplace_back(ring(r, s), ring(r + 1, s), ring(r + 1, s + 1), ring(r, s + 1));
-        }
-    }
-    return m;
-}
-
 ScanOptions scanOptions()
 {
     ScanOptions o;
@@ -105,7 +67,7 @@ struct Ground
     Ground()
     {
         settings.radius = kRadius;
-        grid = scanConvert({box(Vec3s(-kGroundHalf, -kGroundHalf, -kGroundDepth), Vec3s(kGroundHalf, kGroundHalf, 0))},
+        grid = scanConvert({test::box(Vec3s(-kGroundHalf, -kGroundHalf, -kGroundDepth), Vec3s(kGroundHalf, kGroundHalf, 0))},
                            scanOptions());
         grid->setName("surface");
         const openvdb::CoordBBox active = grid->evalActiveVoxelBoundingBox();
@@ -131,7 +93,7 @@ const Ground& ground()
 
 const openvdb::FloatGrid& sphereGrid()
 {
-    static const openvdb::FloatGrid::Ptr g = scanConvert({sphere(kSphereRadius)}, scanOptions());
+    static const openvdb::FloatGrid::Ptr g = scanConvert({test::sphere(kSphereRadius, Vec3d(0.0))}, scanOptions());
     return *g;
 }
 

@@ -44,9 +44,6 @@ void PressureMultigrid::computeDiagonal(Level& level)
 {
     const std::size_t size = level.cell.size();
     level.diag.assign(size, 0.0f);
-    level.x.assign(size, 0.0f);
-    level.b.assign(size, 0.0f);
-    level.r.assign(size, 0.0f);
     const Strides s(level.n);
     for (std::size_t c = 0; c < size; ++c) {
         if (level.cell[c] != PressureCell::Fluid) continue;  // fluid cells never lie on the outer layer
@@ -82,7 +79,7 @@ PressureMultigrid::Level PressureMultigrid::coarsen(const Level& fine)
     return coarse;
 }
 
-void PressureMultigrid::smooth(Level& level, int colour)
+void PressureMultigrid::smooth(const Level& level, Vectors& v, int colour)
 {
     const Strides s(level.n);
     tbb::parallel_for(1, level.n[2] - 1, [&](int k) {
@@ -90,79 +87,92 @@ void PressureMultigrid::smooth(Level& level, int colour)
             for (int i = 1 + ((1 + j + k + colour) & 1); i < level.n[0] - 1; i += 2) {
                 const std::size_t c = level.index(i, j, k);
                 if (level.cell[c] != PressureCell::Fluid) continue;
-                float sum = level.b[c];
+                float sum = v.b[c];
                 for (std::ptrdiff_t d : s.d) {
                     const std::size_t nb = std::size_t(std::ptrdiff_t(c) + d);
-                    if (level.cell[nb] == PressureCell::Fluid) sum += level.x[nb];
+                    if (level.cell[nb] == PressureCell::Fluid) sum += v.x[nb];
                 }
-                level.x[c] = sum / level.diag[c];
+                v.x[c] = sum / level.diag[c];
             }
         }
     });
 }
 
-void PressureMultigrid::residual(Level& level)
+void PressureMultigrid::residual(const Level& level, Vectors& v)
 {
     const Strides s(level.n);
     tbb::parallel_for(std::size_t(0), level.cell.size(), [&](std::size_t c) {
         if (level.cell[c] != PressureCell::Fluid) {
-            level.r[c] = 0.0f;
+            v.r[c] = 0.0f;
             return;
         }
-        float ax = level.diag[c] * level.x[c];
+        float ax = level.diag[c] * v.x[c];
         for (std::ptrdiff_t d : s.d) {
             const std::size_t nb = std::size_t(std::ptrdiff_t(c) + d);
-            if (level.cell[nb] == PressureCell::Fluid) ax -= level.x[nb];
+            if (level.cell[nb] == PressureCell::Fluid) ax -= v.x[nb];
         }
-        level.r[c] = level.b[c] - ax;
+        v.r[c] = v.b[c] - ax;
     });
 }
 
-void PressureMultigrid::vcycle(std::size_t l)
+void PressureMultigrid::vcycle(std::size_t l, Workspace& work) const
 {
-    Level& level = mLevels[l];
-    std::fill(level.x.begin(), level.x.end(), 0.0f);
+    const Level& level = mLevels[l];
+    Vectors& v = work.levels[l];
+    std::fill(v.x.begin(), v.x.end(), 0.0f);
     if (l + 1 == mLevels.size()) {
         for (int sweep = 0; sweep < kCoarsestSweeps; ++sweep) {  // red-black then black-red: symmetric
-            smooth(level, 0); smooth(level, 1); smooth(level, 1); smooth(level, 0);
+            smooth(level, v, 0); smooth(level, v, 1); smooth(level, v, 1); smooth(level, v, 0);
         }
         return;
     }
-    for (int sweep = 0; sweep < kSmoothingSweeps; ++sweep) { smooth(level, 0); smooth(level, 1); }
-    residual(level);
-    Level& coarse = mLevels[l + 1];
+    for (int sweep = 0; sweep < kSmoothingSweeps; ++sweep) { smooth(level, v, 0); smooth(level, v, 1); }
+    residual(level, v);
+    const Level& coarse = mLevels[l + 1];
+    Vectors& cv = work.levels[l + 1];
     // Restriction: the coarse right-hand side is the children's residual sum / 2 (the mean, times the
     // (2h)^2 / h^2 = 4 of the unscaled coarse stencil); a multiple of the prolongation's transpose.
     tbb::parallel_for(0, coarse.n[2], [&](int k) {
         for (int j = 0; j < coarse.n[1]; ++j)
             for (int i = 0; i < coarse.n[0]; ++i) {
                 const std::size_t cc = coarse.index(i, j, k);
-                if (coarse.cell[cc] != PressureCell::Fluid) { coarse.b[cc] = 0.0f; continue; }
+                if (coarse.cell[cc] != PressureCell::Fluid) { cv.b[cc] = 0.0f; continue; }
                 float sum = 0.0f;
                 for (int c = 0; c < 8; ++c) {
                     const int fi = 2 * i + (c & 1), fj = 2 * j + ((c >> 1) & 1), fk = 2 * k + ((c >> 2) & 1);
-                    if (fi < level.n[0] && fj < level.n[1] && fk < level.n[2]) sum += level.r[level.index(fi, fj, fk)];
+                    if (fi < level.n[0] && fj < level.n[1] && fk < level.n[2]) sum += v.r[level.index(fi, fj, fk)];
                 }
-                coarse.b[cc] = 0.5f * sum;
+                cv.b[cc] = 0.5f * sum;
             }
     });
-    vcycle(l + 1);
+    vcycle(l + 1, work);
     // Prolongation: each fine fluid cell takes its parent's correction (piecewise constant).
     tbb::parallel_for(0, level.n[2], [&](int k) {
         for (int j = 0; j < level.n[1]; ++j)
             for (int i = 0; i < level.n[0]; ++i) {
                 const std::size_t c = level.index(i, j, k);
-                if (level.cell[c] == PressureCell::Fluid) level.x[c] += coarse.x[coarse.index(i / 2, j / 2, k / 2)];
+                if (level.cell[c] == PressureCell::Fluid) v.x[c] += cv.x[coarse.index(i / 2, j / 2, k / 2)];
             }
     });
-    for (int sweep = 0; sweep < kSmoothingSweeps; ++sweep) { smooth(level, 1); smooth(level, 0); }
+    for (int sweep = 0; sweep < kSmoothingSweeps; ++sweep) { smooth(level, v, 1); smooth(level, v, 0); }
 }
 
-void PressureMultigrid::apply(const std::vector<float>& r, std::vector<float>& z)
+PressureMultigrid::Workspace PressureMultigrid::workspace() const
 {
-    Level& fine = mLevels.front();
+    Workspace work;
+    for (const Level& level : mLevels) {
+        const std::size_t size = level.cell.size();
+        work.levels.push_back({std::vector<float>(size, 0.0f), std::vector<float>(size, 0.0f),
+                               std::vector<float>(size, 0.0f)});
+    }
+    return work;
+}
+
+void PressureMultigrid::apply(const std::vector<float>& r, std::vector<float>& z, Workspace& work) const
+{
+    Vectors& fine = work.levels.front();
     std::copy(r.begin(), r.end(), fine.b.begin());
-    vcycle(0);
+    vcycle(0, work);
     z = fine.x;
 }
 

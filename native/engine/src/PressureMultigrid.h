@@ -22,12 +22,23 @@ enum class PressureCell : std::uint8_t {
 class PressureMultigrid
 {
 public:
+    /// Per-level vectors one V-cycle works in; one per solve, so the hierarchy itself stays read-only
+    /// (and shared by copies of a wind field).
+    struct Workspace
+    {
+        struct Vectors { std::vector<float> x, b, r; };
+        std::vector<Vectors> levels;
+    };
+
     /// @a cells holds n[0] * n[1] * n[2] kinds, x fastest.
     PressureMultigrid(const int n[3], std::vector<PressureCell> cells);
 
+    /// Zeroed vectors for apply().
+    Workspace workspace() const;
+
     /// z ~ A^-1 r for the 7-point Laplacian A on the fluid cells (unit spacing): dense arrays over the
-    /// fine grid, zero off fluid cells. Not thread-safe (one scratch set).
-    void apply(const std::vector<float>& r, std::vector<float>& z);
+    /// fine grid, zero off fluid cells.
+    void apply(const std::vector<float>& r, std::vector<float>& z, Workspace& work) const;
 
 private:
     struct Level
@@ -35,15 +46,15 @@ private:
         int n[3];
         std::vector<PressureCell> cell;
         std::vector<float> diag;  ///< non-solid neighbours of each fluid cell
-        std::vector<float> x, b, r;
         std::size_t index(int i, int j, int k) const { return (std::size_t(k) * n[1] + j) * n[0] + i; }
     };
+    using Vectors = Workspace::Vectors;
 
     static void computeDiagonal(Level& level);
     static Level coarsen(const Level& fine);
-    static void smooth(Level& level, int colour);
-    static void residual(Level& level);
-    void vcycle(std::size_t l);
+    static void smooth(const Level& level, Vectors& v, int colour);
+    static void residual(const Level& level, Vectors& v);
+    void vcycle(std::size_t l, Workspace& work) const;
 
     std::vector<Level> mLevels;
 };

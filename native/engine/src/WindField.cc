@@ -16,6 +16,20 @@
 
 namespace snow {
 
+namespace _internal {
+
+/// What a projection needs of the cells: the unknowns (fluid cells), each cell's unknown (-1: none),
+/// the Laplacian's diagonal and the multigrid preconditioner.
+struct PressureSystem
+{
+    std::vector<std::size_t> unknown;
+    std::vector<int> slot;
+    std::vector<float> diag;
+    PressureMultigrid multigrid;
+};
+
+} // namespace _internal
+
 namespace {
 
 using openvdb::Vec3d;
@@ -92,15 +106,49 @@ WindField::WindField(const openvdb::BBoxd& scene, const WindSettings& settings) 
         mFace[axis].assign(n, float(mWind[axis]));
     }
     mPressure.assign(mCell.size(), 0.0f);
-    updateBuriedFaces();
+    cellsChanged();
 }
 
-void WindField::updateBuriedFaces()
+void WindField::cellsChanged()
 {
     for (int axis = 0; axis < 3; ++axis) mBuried[axis].assign(mFace[axis].size(), 0);
     forEachFace(mN, [&](int axis, int i, int j, int k) {
         mBuried[axis][faceIndex(axis, i, j, k)] = insideSolid(axis, i, j, k);
     });
+    mSystem.reset();
+}
+
+const _internal::PressureSystem& WindField::pressureSystem()
+{
+    if (mSystem) return *mSystem;
+    // Unknowns: the free fluid cells. Boundary cells hold p = 0 (open to the global wind), solid faces
+    // carry no flow (their terms drop out: a Neumann condition).
+    std::vector<std::size_t> unknown;
+    std::vector<int> slot(mCell.size(), -1);
+    for (int k = 1; k < mN[2] - 1; ++k)
+        for (int j = 1; j < mN[1] - 1; ++j)
+            for (int i = 1; i < mN[0] - 1; ++i)
+                if (cell(i, j, k) == Cell::Fluid) {
+                    slot[cellIndex(i, j, k)] = int(unknown.size());
+                    unknown.push_back(cellIndex(i, j, k));
+                }
+    const std::ptrdiff_t stride[3] = {1, mN[0], std::ptrdiff_t(mN[0]) * mN[1]};
+    std::vector<float> diag(unknown.size());
+    tbb::parallel_for(std::size_t(0), unknown.size(), [&](std::size_t u) {
+        int count = 0;
+        for (int axis = 0; axis < 3; ++axis)
+            for (int s : {-1, 1})
+                count += mCell[std::size_t(std::ptrdiff_t(unknown[u]) + s * stride[axis])] != Cell::Solid;
+        diag[u] = float(std::max(count, 1));
+    });
+    std::vector<_internal::PressureCell> kinds(mCell.size());
+    for (std::size_t c = 0; c < mCell.size(); ++c) {
+        kinds[c] = mCell[c] == Cell::Fluid ? _internal::PressureCell::Fluid
+                 : mCell[c] == Cell::Solid ? _internal::PressureCell::Solid : _internal::PressureCell::Open;
+    }
+    mSystem = std::make_shared<const _internal::PressureSystem>(_internal::PressureSystem{
+        std::move(unknown), std::move(slot), std::move(diag), _internal::PressureMultigrid(mN, std::move(kinds))});
+    return *mSystem;
 }
 
 WindField::Cell WindField::cell(int i, int j, int k) const { return mCell[cellIndex(i, j, k)]; }
@@ -128,7 +176,7 @@ bool WindField::classify(const openvdb::FloatGrid& surface)
             mCell[c] = next;
         }
     }
-    if (changed) updateBuriedFaces();
+    if (changed) cellsChanged();
     return changed;
 }
 
@@ -225,31 +273,19 @@ double WindField::divergence(int i, int j, int k) const
 
 int WindField::project(Accuracy accuracy)
 {
-    // Unknowns: the free fluid cells. Boundary cells hold p = 0 (open to the global wind), solid faces
-    // carry no flow (their terms drop out: a Neumann condition). Solve A p = -div with A the
-    // 7-point Laplacian, by conjugate gradients preconditioned with a multigrid V-cycle.
-    std::vector<std::size_t> unknown;
-    std::vector<int> slot(mCell.size(), -1);
-    for (int k = 1; k < mN[2] - 1; ++k)
-        for (int j = 1; j < mN[1] - 1; ++j)
-            for (int i = 1; i < mN[0] - 1; ++i)
-                if (cell(i, j, k) == Cell::Fluid) {
-                    slot[cellIndex(i, j, k)] = int(unknown.size());
-                    unknown.push_back(cellIndex(i, j, k));
-                }
+    // Solve A p = -div with A the 7-point Laplacian on the fluid cells, by conjugate gradients
+    // preconditioned with a multigrid V-cycle.
+    const _internal::PressureSystem& system = pressureSystem();
+    const std::vector<std::size_t>& unknown = system.unknown;
+    const std::vector<int>& slot = system.slot;
+    const std::vector<float>& diag = system.diag;
     const std::size_t n = unknown.size();
     if (n == 0) return 0;
     const std::ptrdiff_t stride[3] = {1, mN[0], std::ptrdiff_t(mN[0]) * mN[1]};
-    std::vector<float> diag(n);
     std::vector<double> b(n), x(n), r(n), z(n), p(n), q(n);
     tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) {
         const std::size_t c = unknown[u];
         const int i = int(c % mN[0]), j = int((c / mN[0]) % mN[1]), k = int(c / (std::size_t(mN[0]) * mN[1]));
-        int count = 0;
-        for (int axis = 0; axis < 3; ++axis)
-            for (int s : {-1, 1})
-                count += mCell[std::size_t(std::ptrdiff_t(c) + s * stride[axis])] != Cell::Solid;
-        diag[u] = float(std::max(count, 1));
         b[u] = -divergence(i, j, k);
         x[u] = mPressure[c];
     });
@@ -266,16 +302,11 @@ int WindField::project(Accuracy accuracy)
         });
     };
     // The preconditioner: one multigrid V-cycle over the whole cell grid (unknowns scattered into it).
-    std::vector<_internal::PressureCell> kinds(mCell.size());
-    for (std::size_t c = 0; c < mCell.size(); ++c) {
-        kinds[c] = mCell[c] == Cell::Fluid ? _internal::PressureCell::Fluid
-                 : mCell[c] == Cell::Solid ? _internal::PressureCell::Solid : _internal::PressureCell::Open;
-    }
-    _internal::PressureMultigrid multigrid(mN, std::move(kinds));
+    _internal::PressureMultigrid::Workspace work = system.multigrid.workspace();
     std::vector<float> denseR(mCell.size(), 0.0f), denseZ;
     auto precondition = [&]() {
         tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { denseR[unknown[u]] = float(r[u]); });
-        multigrid.apply(denseR, denseZ);
+        system.multigrid.apply(denseR, denseZ, work);
         tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { z[u] = denseZ[unknown[u]]; });
     };
 
@@ -289,8 +320,8 @@ int WindField::project(Accuracy accuracy)
     const double target = accuracy == Accuracy::Exact ? exact : std::max(exact, 1e-3 * std::sqrt(rr));
     double rz = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
     int it = 0;
-    for (; it < 1000; ++it) {
-        if (std::sqrt(rr) <= target) break;
+    while (std::sqrt(rr) > target && it < 1000) {
+        ++it;
         apply(p, q);
         const double alpha = rz / deterministicSum(n, [&](std::size_t u) { return p[u] * q[u]; });
         rr = deterministicSum(n, [&](std::size_t u) {
@@ -298,7 +329,7 @@ int WindField::project(Accuracy accuracy)
             r[u] -= alpha * q[u];
             return r[u] * r[u];
         });
-        if (std::sqrt(rr) <= target) { ++it; break; }
+        if (std::sqrt(rr) <= target) break;
         precondition();
         const double rzNext = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
         const double beta = rzNext / rz;
@@ -425,7 +456,7 @@ void WindField::importState(const openvdb::GridPtrVec& grids)
         const bool edge = i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1;
         mCell[cellIndex(i, j, k)] = v > 0.5f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
     });
-    updateBuriedFaces();
+    cellsChanged();
     mSolved = true;
 }
 

@@ -6,9 +6,12 @@
 #include <openvdb/openvdb.h>
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 namespace snow {
+
+namespace _internal { struct PressureSystem; }
 
 /// Settings of the wind solve.
 struct WindSettings
@@ -86,8 +89,11 @@ private:
     Cell cell(int i, int j, int k) const;
     bool faceIsFree(int axis, int i, int j, int k) const;
     bool insideSolid(int axis, int i, int j, int k) const;
-    /// Cache insideSolid() per face: the advection samples 32 faces per face and per step.
-    void updateBuriedFaces();
+    /// The cells were (re-)classified: refresh what derives from them. insideSolid() is cached per face
+    /// (the advection samples 32 faces per face and per step); the pressure system is rebuilt on use.
+    void cellsChanged();
+    /// The pressure unknowns and their multigrid hierarchy for the current cells.
+    const _internal::PressureSystem& pressureSystem();
     void resetFixedFaces();
     double component(int axis, const openvdb::Vec3d& p) const;
     void advect(double dt);
@@ -106,7 +112,9 @@ private:
     int mN[3] = {1, 1, 1};
     std::vector<Cell> mCell;
     std::vector<float> mFace[3];
-    std::vector<std::uint8_t> mBuried[3];  ///< per face: insideSolid(), see updateBuriedFaces()
+    std::vector<std::uint8_t> mBuried[3];  ///< per face: insideSolid(), see cellsChanged()
+    /// Derived from the cells alone, so copies of this field share it (read-only); null: to rebuild.
+    std::shared_ptr<const _internal::PressureSystem> mSystem;
     std::vector<float> mPressure;
     bool mSolved = false;
 };

@@ -267,13 +267,9 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         d.region = influence(run, p, o.site);
         deposits.push_back(std::move(d));
     }
-    const int waves = assignWaves(deposits);
-    std::vector<ScheduledDeposit*> wave;
-    for (int w = 0; w < waves; ++w) {
-        wave.clear();
-        for (ScheduledDeposit& d : deposits) {
-            if (d.wave == w) wave.push_back(&d);
-        }
+    std::vector<std::vector<ScheduledDeposit*>> waves(std::size_t(assignWaves(deposits)));
+    for (ScheduledDeposit& d : deposits) waves[std::size_t(d.wave)].push_back(&d);
+    for (const std::vector<ScheduledDeposit*>& wave : waves) {
         tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
             wave[k]->plan = planPackage(run, batch[wave[k]->index], wave[k]->site);
         });
@@ -446,12 +442,11 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     // The patch covers the objects' footprint and sits just above the current snow surface; in wind it
     // is widened upwind by the drift over the fall height (wind / v_t per metre of fall), so open
     // ground downwind receives the same snowfall as in still air.
-    const openvdb::BBoxd& solidBox = mObjectBox;
     const openvdb::BBoxd surfaceBox = activeWorldBox(*work);
     const double patchZ = surfaceBox.max().z() + dx;
-    const Vec3d drift = wind ? wind->globalWind() * ((patchZ - solidBox.min().z()) / mSettings.terminalSpeed)
+    const Vec3d drift = wind ? wind->globalWind() * ((patchZ - mObjectBox.min().z()) / mSettings.terminalSpeed)
                              : Vec3d(0.0);
-    Vec3d patchLo = solidBox.min(), patchHi = solidBox.max();
+    Vec3d patchLo = mObjectBox.min(), patchHi = mObjectBox.max();
     for (int axis = 0; axis < 2; ++axis) {
         if (drift[axis] > 0.0) patchLo[axis] -= drift[axis];
         else patchHi[axis] -= drift[axis];
@@ -459,7 +454,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     const double patchX = patchHi.x() - patchLo.x();
     const double patchY = patchHi.y() - patchLo.y();
     const double margin = 2.0 * mSettings.radius;
-    run.context.domain.lo = Vec3d(patchLo.x() - margin, patchLo.y() - margin, solidBox.min().z());
+    run.context.domain.lo = Vec3d(patchLo.x() - margin, patchLo.y() - margin, mObjectBox.min().z());
     run.context.domain.hi = Vec3d(patchHi.x() + margin, patchHi.y() + margin, 0.0);
 
     const double vPackage = packageVolume(mSettings);

@@ -19,15 +19,14 @@ namespace {
 inline double insideFraction(double phi, double dx) { return std::clamp(0.5 - phi / dx, 0.0, 1.0); }
 
 /// Approximate signed distance to the deposit solid: below the graph of F_s, inside the sphere, above
-/// the floor.
-inline double shapeDistance(const openvdb::Vec3d& w, const DepositShape& s)
+/// the floor; @a sphere is the sphere's own term, |w| - r, which the caller has already.
+inline double shapeDistance(const openvdb::Vec3d& w, double sphere, const DepositShape& s)
 {
     const ShapeFunction& f = s.profile;
     const double z = w.dot(s.normal);
     const double d = (w - s.normal * z).length();
     const double slope = f.slope(d);
     const double graph = (z - f(d)) / std::sqrt(1.0 + slope * slope);  // first-order distance to a graph
-    const double sphere = w.length() - f.r;
     const double floor = -z - s.floor;
     return std::max({graph, sphere, floor});
 }
@@ -49,8 +48,9 @@ void forEachRaisedVoxel(AccessorT& acc, double dx, float band, const DepositShap
                 if (d2 > reach * reach) continue;
                 const float old = acc.getValue(ijk);
                 // The shape's distance is at least the sphere's: most voxels are rejected on that alone.
-                if (std::sqrt(d2) - shape.profile.r >= double(old)) continue;
-                const double phi = shapeDistance(w, shape);
+                const double sphere = std::sqrt(d2) - shape.profile.r;
+                if (sphere >= double(old)) continue;
+                const double phi = shapeDistance(w, sphere, shape);
                 if (phi >= double(old)) continue;
                 body(ijk, old, float(std::max(phi, -double(band))));
             }

@@ -80,20 +80,17 @@ def flat_run():
 
 def test_flat_ground_depth_is_uniform_and_matches_snowfall(flat_run):
     sim, stats, _ = flat_run
-    # Away from the edges: deposit remainders hop outwards about 10 r from where a package lands, so
-    # within that of an edge some snow is carried off the plane.
     xs = np.linspace(-0.6, 0.6, 49)
     depth = snow_depth_map(sim.surface, sim.solid, xs, xs, (-0.1, 0.5), 0.002)
-    # The patch covers the objects' footprint (to half a voxel), not their narrow band.
-    patch_side = 2.5 + sim.solid.voxel_size
-    expected = sum(s["volume_emitted"] for s in stats) / patch_side**2
+    # The emitter drops snowfall x frames over the footprint of the objects and their snow; each
+    # package stays where it lands (the default deposit rule), so away from the edges that is the depth.
+    expected = 0.03 * len(stats)
     cv = depth.std() / depth.mean()
     print(f"flat ground: mean depth {depth.mean():.4f} m, expected {expected:.4f} m, CoV {cv:.3f}")
-    assert cv < 0.10
-    # The paper's domain makes each package a chain of ~40 raises, each remainder hopping up to r: a
-    # random walk that carries some snow from the middle to the edges and off them (measured 5.7% thin).
-    assert depth.mean() == pytest.approx(expected, rel=0.07)
-    assert depth.mean() < expected
+    assert depth.mean() == pytest.approx(expected, rel=0.05)
+    # Rougher than the paper's rule (measured 0.18 against 0.07): a package of 0.52 L stays within 2-4 r
+    # of where it lands instead of being spread over a ~10 r random walk.
+    assert cv < 0.25
 
 
 def test_snow_layer_holds_the_snow_and_drops_the_bare_band(flat_run):
@@ -101,8 +98,10 @@ def test_snow_layer_holds_the_snow_and_drops_the_bare_band(flat_run):
     layer = snowbuild.DualLevelSet(sim.solid, sim.surface).snow_layer()
     # Where the layer lies on the ground, phi_D - phi_S only touches zero: a smeared-Heaviside volume
     # counts up to half a voxel of the ground's top (2.5 m x 2.5 m) as snow.
-    excess = layer.volume() - (sim.surface.volume() - sim.solid.volume())
-    assert 0.0 <= excess <= 0.5 * sim.surface.voxel_size * 2.5**2
+    snow = sim.surface.volume() - sim.solid.volume()
+    excess = layer.volume() - snow
+    # (The two measures differ by a few tenths of a percent on bumpy snow: -0.7% measured.)
+    assert -0.01 * snow <= excess <= 0.5 * sim.surface.voxel_size * 2.5**2
     # The slab's underside and sides carry no snow: their band is not part of the layer.
     assert layer.active_voxel_count < 0.8 * sim.surface.active_voxel_count
 
@@ -111,8 +110,12 @@ def test_flat_ground_measured_volume_tracks_emitted_minus_lost(flat_run):
     _, stats, changes = flat_run
     for s, change in zip(stats, changes):
         kept = s["volume_emitted"] - s["volume_lost"] - s["volume_discarded"]
-        assert s["volume_added"] == pytest.approx(kept, rel=0.05)
-        assert change == pytest.approx(s["volume_added"], rel=0.05)  # phi_D itself after re-initialization
+        # The deposits' own (smeared-Heaviside) measure adds up the packages that stayed...
+        assert s["volume_deposited"] == pytest.approx(kept, rel=1e-3)
+        # ... and volume_added is phi_D's growth by OpenVDB's measure, exactly; the two measures differ
+        # on the first thin, lumpy layer (measured +6.4% in frame 1, then within 0.3%).
+        assert change == pytest.approx(s["volume_added"], rel=1e-6)
+        assert s["volume_added"] == pytest.approx(s["volume_deposited"], rel=0.08)
         assert s["volume_discarded"] < 0.02 * s["volume_emitted"]
 
 
@@ -300,7 +303,25 @@ def test_fit_volume_domain_deposits_each_package_in_fewer_raises_and_conserves_s
     assert per_package["fit_volume"] < 0.5 * per_package["package_sphere"]
 
 
+def test_hold_domain_deposits_a_package_where_it_lands():
+    """The default rule holds a package in about one deposit on level ground (the paper's rule: a chain
+    of ~30 raises hopping ~10 r), and conserves the snow."""
+    runs = {}
+    for domain in ("hold", "package_sphere"):
+        sim = make_sim([ground_slab(0.75)], 0.02, radius=0.05, snowfall=0.02, seed=6, deposit_domain=domain)
+        before = sim.surface.volume()
+        stats = sim.run_frame()
+        runs[domain] = stats
+        assert sim.surface.volume() - before == pytest.approx(stats["volume_added"], rel=1e-6)
+        assert stats["crossings"] == 0 or domain != "hold"
+    per_package = {d: s["deposits"] / s["emitted"] for d, s in runs.items()}
+    kept = {d: s["volume_added"] / s["volume_emitted"] for d, s in runs.items()}
+    print(f"deposits per package: {per_package}; kept {kept}")
+    assert per_package["hold"] < 1.6 and per_package["package_sphere"] > 10
+    assert kept["hold"] > kept["package_sphere"] + 0.05
+
+
 def test_unknown_deposit_domain_is_refused():
     s = snowbuild.BuildupSettings()
-    with pytest.raises(ValueError, match=r"deposit_domain must be 'package_sphere' or 'fit_volume', got 'cube'"):
+    with pytest.raises(ValueError, match=r"deposit_domain must be 'hold', 'package_sphere' or 'fit_volume', got 'cube'"):
         s.deposit_domain = "cube"

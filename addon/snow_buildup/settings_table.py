@@ -90,10 +90,14 @@ SETTINGS = (
             min=0.0, max=1e6, soft_max=0.001, unit="VOLUME", precision=6, cli_help="m³"),
     Setting("max_steps", "int", "Max Steps", "Steps a package may take before it counts as lost", 5000,
             "PACKAGES", min=10, max=10**9, soft_max=100000),
-    Setting("deposit_domain", "enum", "Deposit Domain", "Which voxels a deposit may raise", "package_sphere",
+    Setting("deposit_domain", "enum", "Deposit Domain", "How a stable place turns a package into snow", "hold",
             "PACKAGES", items=(
-                ("package_sphere", "Package Sphere", "Only voxels inside the package's sphere (the paper)"),
-                ("fit_volume", "Fit Volume", "Widen the deposit until it holds the package's whole volume"),
+                ("hold", "Hold", "Keep each package where it lands: a deposit sized to hold it (2-4 package "
+                 "radii); only near the limit slope or an edge does snow pass on, downhill"),
+                ("package_sphere", "Package Sphere", "The paper's rule: deposits only inside the package's "
+                 "sphere, the rest hopping on (sheds much of the snow on level and pitched surfaces)"),
+                ("fit_volume", "Fit Volume", "The paper's rule with the deposit widened until it holds the "
+                 "package's whole volume"),
             )),
 )
 

@@ -184,10 +184,13 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["lost"] = s.lost;
     d["stuck"] = s.stuck;
     d["remainders"] = s.remainders;
+    d["blocked"] = s.blocked;
+    d["crossings"] = s.crossings;
     d["batches"] = s.batches;
     d["reinit_voxels"] = s.reinitVoxels;
     d["volume_emitted"] = s.volumeEmitted;
     d["volume_added"] = s.volumeAdded;
+    d["volume_deposited"] = s.volumeDeposited;
     d["volume_lost"] = s.volumeLost;
     d["volume_discarded"] = s.volumeDiscarded;
     d["time_emit"] = s.timeEmit;
@@ -208,14 +211,20 @@ py::dict statsToDict(const snow::FrameStats& s)
 
 const char* depositDomainName(snow::DepositDomain d)
 {
-    return d == snow::DepositDomain::FitVolume ? "fit_volume" : "package_sphere";
+    switch (d) {
+    case snow::DepositDomain::PackageSphere: return "package_sphere";
+    case snow::DepositDomain::FitVolume: return "fit_volume";
+    case snow::DepositDomain::Hold: break;
+    }
+    return "hold";
 }
 
 snow::DepositDomain depositDomainFromName(const std::string& name)
 {
+    if (name == "hold") return snow::DepositDomain::Hold;
     if (name == "package_sphere") return snow::DepositDomain::PackageSphere;
     if (name == "fit_volume") return snow::DepositDomain::FitVolume;
-    throw snow::InvalidInput("deposit_domain must be 'package_sphere' or 'fit_volume', got '" + name + "'");
+    throw snow::InvalidInput("deposit_domain must be 'hold', 'package_sphere' or 'fit_volume', got '" + name + "'");
 }
 
 py::dict settingsToDict(const snow::BuildupSettings& s)

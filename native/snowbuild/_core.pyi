@@ -117,7 +117,7 @@ class BuildupSettings:
     seed: int
     min_package_volume: float  # remainders below this are not traced (m^3); 0 = a quarter voxel
     max_steps: int  # steps a package may take before it counts as lost
-    deposit_domain: str  # "package_sphere" (the paper, default) or "fit_volume" (see Buildup.h)
+    deposit_domain: str  # "hold" (default), "package_sphere" (the paper's literal rule) or "fit_volume" (see Buildup.h)
     wind_speed: float  # global wind (m/s); 0 = still air, no wind solve
     wind_direction: float  # azimuth the wind blows towards, degrees counter-clockwise from +X
     wind_resolution: int  # fluid cells along the wind domain's longest axis

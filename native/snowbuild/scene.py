@@ -90,7 +90,7 @@ _KNOWN: dict[str, _Range] = {
 }
 # Settings that take one of a few names (the engine's enums, as text).
 SETTING_CHOICES: dict[str, tuple[str, ...]] = {
-    "deposit_domain": ("package_sphere", "fit_volume"),
+    "deposit_domain": ("hold", "package_sphere", "fit_volume"),
 }
 SCENE_SETTINGS = ("voxel_size", "frames")  # settings of the scene itself, not of BuildupSettings
 _STUB_BUILDUP = ("temperature", "radius", "alpha", "snowfall", "terminal_speed", "buffer_size", "seed",

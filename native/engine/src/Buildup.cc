@@ -2,9 +2,11 @@
 
 #include "Deposit.h"
 #include "PackageTracer.h"
+#include "SurfacePath.h"
 
 #include "snow/AngleOfRepose.h"
 #include "snow/Error.h"
+#include "snow/Measure.h"
 #include "snow/ShapeFunction.h"
 
 #include <openvdb/tools/Prune.h>
@@ -104,19 +106,6 @@ std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceCon
     return outcomes;
 }
 
-/// March from @a point (inside phi_D) along @a direction to the surface. The lowest boundary point
-/// lies inside by construction, up to a domain radius deep: a closest-point projection from there can
-/// land on the far side of a thin object (the underside of a slab) instead of the top.
-openvdb::Vec3d liftToSurface(SurfaceProbe& probe, openvdb::Vec3d point, const openvdb::Vec3d& direction)
-{
-    for (int i = 0; i < 64; ++i) {
-        const double phi = probe.value(point);
-        if (phi >= 0.0) break;
-        point += direction * (-phi + 1e-6);  // |phi| is a safe step: no surface lies closer
-    }
-    return point;
-}
-
 /// The shape of a deposit at @a site with a domain of radius @a radius.
 DepositShape shapeAt(const FrameRun& run, const DepositSite& site, double radius)
 {
@@ -126,9 +115,11 @@ DepositShape shapeAt(const FrameRun& run, const DepositSite& site, double radius
     shape.profile.r = radius;
     shape.profile.alpha = run.settings.alpha;
     shape.profile.h = ShapeFunction::stableHeight(radius, site.angle, run.context.angleOfRepose);
-    // Fill below the tangent plane only as deep as the centre was moved in (plus a voxel): enough to
-    // close the gap to the surface, never a ball hanging below it.
-    shape.floor = (site.surfacePoint - site.centre).length() + run.context.voxelSize;
+    // Fill a voxel below the moved centre's tangent plane: everything between it and the surface point
+    // is inside phi_D already. (Filling as deep again as the centre had moved in reached through thin
+    // objects: a wide deposit on a 20 cm slab grew snow under it.) A deposit resting on the surface
+    // fills down to its rim instead (findHoldSite).
+    shape.floor = site.floor >= 0.0 ? site.floor : run.context.voxelSize;
     return shape;
 }
 
@@ -180,10 +171,102 @@ Trial fitDomain(const FrameRun& run, const Package& p, const DepositSite& first,
     return lo;
 }
 
+/// The largest x in [lo, hi] with f(x) <= target for an increasing f, by regula falsi (Illinois) from
+/// the bracket's values @a flo <= target < @a fhi; stops once within @a tolerance below the target.
+template<typename F>
+double largestBelow(F&& f, double lo, double flo, double hi, double fhi, double target, double tolerance)
+{
+    double below = flo;  // f(lo) itself; flo and fhi are the (Illinois-weighted) ends of the secant
+    int side = 0;
+    for (int i = 0; i < 12 && target - below > tolerance; ++i) {
+        const double x = std::clamp(fhi > flo ? lo + (hi - lo) * (target - flo) / (fhi - flo) : 0.5 * (lo + hi), lo, hi);
+        const double fx = f(x);
+        if (fx <= target) {
+            lo = x, flo = below = fx;
+            if (side == -1) fhi = target + 0.5 * (fhi - target);  // Illinois: keep the far end moving
+            side = -1;
+        } else {
+            hi = x, fhi = fx;
+            if (side == 1) flo = target - 0.5 * (target - flo);
+            side = 1;
+        }
+    }
+    return lo;
+}
+
+/// DepositDomain::Hold: the deposit at @a site that holds the package, measured on phi_D (dry runs): the
+/// tracer's domain, else the first wider one (up to kHoldMaxDomain, its rim still inside phi_D) whose
+/// stable shape holds more than the package, with its height fitted to hold exactly the package (a low
+/// mound reads as a layer). What the widest stable shape cannot hold is the remainder.
+DepositShape holdDeposit(const FrameRun& run, const Package& p, DepositSite& site)
+{
+    const double target = p.volume, tolerance = run.minVolume, dx = run.context.voxelSize;
+    const DepositSite first = site;
+    auto shapeFor = [&](const DepositSite& s, double height) {
+        DepositShape shape = shapeAt(run, s, s.radius);
+        shape.profile.h = height;
+        return shape;
+    };
+    auto stableHeight = [&](double radius) {
+        return ShapeFunction::stableHeight(radius, first.angle, run.context.angleOfRepose);
+    };
+    const double full0 = measureDeposit(run.surface, shapeFor(first, stableHeight(first.radius)));
+    // Wider, at the stable height, while the rim still goes in, until one holds more than the package:
+    // then its height is fitted. A domain the tracer had to shrink is not widened.
+    auto fitHeight = [&](const DepositSite& s, double full) {
+        const double hs = stableHeight(s.radius);
+        return shapeFor(s, largestBelow([&](double x) { return measureDeposit(run.surface, shapeFor(s, x)); },
+                                        0.0, 0.0, hs, full, target, tolerance));
+    };
+    if (full0 > target) return fitHeight(first, full0);  // the tracer's domain holds it
+    const double widest = kHoldMaxDomain * p.radius();
+    SurfaceProbe probe(run.surface);
+    DepositSite fits = first;  // of the domains that hold less than the package, the one holding most
+    double most = full0;
+    for (double radius = first.radius; first.radius >= kHoldDomain * p.radius() - 1e-12 && radius < widest;) {
+        radius = std::min(radius * 1.25, widest);
+        DepositSite s;
+        Random random(mixSeed(p.id, 0x5EEDull));
+        if (!findHoldSite(first.surfacePoint, first.normal, radius, dx, probe, random, s)) break;
+        s.angle = first.angle;
+        const double full = measureDeposit(run.surface, shapeFor(s, stableHeight(radius)));
+        if (full > target) {
+            site = s;
+            return fitHeight(s, full);
+        }
+        if (full > most) fits = s, most = full;
+    }
+    site = fits;  // the widest stable shape holds less than the package: the rest goes on
+    return shapeFor(fits, stableHeight(fits.radius));
+}
+
+/// Where DepositDomain::Hold sends a remainder from @a site: down the tangent plane where it slopes
+/// (by more than a quarter voxel across the domain), else towards the lowest part of the surface round
+/// the domain's rim (an edge's drop, a hollow); on ground level all round nowhere (zero): it deposits
+/// again where it is. Never in a random direction. (Tried and measured on a level plate at -15 C: going
+/// downhill only within 15 degrees of the limit kept no more snow, 71% against 69%, and roughened the
+/// layer; towards the lowest rim point everywhere, a depth CoV of 0.30 against 0.18.)
+openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, SurfaceProbe& probe, Random& random)
+{
+    const Vec3d& n = site.normal;
+    Vec3d down = Vec3d(0, 0, -1) + n * n.z();
+    const double tilt = down.length();
+    if (site.radius * tilt > 0.25 * run.context.voxelSize) return down / tilt;
+    return dropDirection(site.surfacePoint, n, site.radius, run.context.voxelSize, probe, random);
+}
+
 /// The raise of phi_D for package @a p at the stable site its trace found (the site FitVolume settles
 /// on replaces @a site). Reads only.
 DepositPlan planPackage(const FrameRun& run, const Package& p, DepositSite& site)
 {
+    if (run.settings.depositDomain == DepositDomain::Hold) {
+        const DepositShape shape = holdDeposit(run, p, site);
+        DepositPlan plan = planDeposit(run.surface, shape);
+        SurfaceProbe probe(run.surface);
+        Random random(mixSeed(p.id, 0xD20Bull));
+        site.lowest = site.centre + holdHeading(run, site, probe, random) * site.radius;
+        return plan;
+    }
     DepositShape shape = shapeAt(run, site, site.radius);
     if (run.settings.depositDomain == DepositDomain::FitVolume) {
         SurfaceProbe probe(run.surface);  // phi_D with this batch's earlier deposits
@@ -204,8 +287,24 @@ struct ScheduledDeposit
     int wave = 0;
     DepositSite site;
     DepositPlan plan;
-    openvdb::Vec3d lowest{0.0}; ///< where its remainder goes
+    openvdb::Vec3d lowest{0.0}; ///< where its remainder starts
+    std::int64_t crossings = 0; ///< audit: its remainder's way there crossed phi_S
 };
+
+/// Where a deposit's remainder starts: on the raised surface above the site (reached along the normal,
+/// through the new snow only), then walked along that surface towards the rule's lowest point, a domain
+/// radius away. Never put at that point directly: it can lie past a thin wall, and lifted from there
+/// along the normal it came out on the wall's other face.
+openvdb::Vec3d remainderStart(const FrameRun& run, const DepositSite& site, PathAudit& audit)
+{
+    SurfaceProbe raised(run.surface), solid(*run.context.solid);
+    Vec3d x = marchToSurface(raised, site.surfacePoint, site.normal, solid, run.context.voxelSize);
+    audit(site.surfacePoint, x);
+    Vec3d n;
+    if (raised.value(x) < 0.0 || !raised.closestPoint(x, n)) return x;  // stopped at an object: it digs out
+    walkOnSurface(raised, x, n, site.lowest - site.centre, site.radius, run.context.voxelSize, audit);
+    return x;
+}
 
 /// The voxels a deposit at @a site may read or write: the centre moves inwards by less than a domain
 /// radius, the shape reaches a domain radius further and rewrites the band around it, the remainder's
@@ -214,8 +313,9 @@ struct ScheduledDeposit
 openvdb::CoordBBox influence(const FrameRun& run, const Package& p, const DepositSite& site)
 {
     const double dx = run.context.voxelSize;
-    const double domain = run.settings.depositDomain == DepositDomain::FitVolume
-                              ? std::max(site.radius, kMaxFitDomain * p.radius()) : site.radius;
+    const double widest = run.settings.depositDomain == DepositDomain::FitVolume ? kMaxFitDomain
+                        : run.settings.depositDomain == DepositDomain::Hold  ? kHoldMaxDomain : 0.0;
+    const double domain = std::max(site.radius, widest * p.radius());
     const double reach = 4.0 * domain + run.surface.background() + 2.0 * dx;
     return openvdb::CoordBBox(openvdb::Coord::floor((site.surfacePoint - Vec3d(reach)) / dx),
                               openvdb::Coord::floor((site.surfacePoint + Vec3d(reach)) / dx) + openvdb::Coord(1));
@@ -254,10 +354,12 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         const TraceOutcome& o = outcomes[i];
         run.stats.reemitted += o.reemitted;
         run.stats.skipped += o.skipped;
+        run.stats.crossings += o.crossings;
         run.stats.slid += o.slid ? 1 : 0;
         if (o.end != TraceOutcome::End::Deposit) {
             ++run.stats.lost;
             if (o.end == TraceOutcome::End::OutOfSteps) ++run.stats.stuck;
+            if (o.end == TraceOutcome::End::Blocked) ++run.stats.blocked;
             run.stats.volumeLost += p.volume;
             continue;
         }
@@ -276,16 +378,18 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         for (const ScheduledDeposit* d : wave) applyPlan(run.surface, changed, d->plan);
         tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
             ScheduledDeposit& d = *wave[k];
-            SurfaceProbe raised(run.surface);
-            d.lowest = liftToSurface(raised, d.site.lowest, d.site.normal);
+            PathAudit audit(run.context.solid, run.context.voxelSize);
+            d.lowest = remainderStart(run, d.site, audit);
+            d.crossings = audit.crossings();
             d.plan.writes = {};  // done with: free it now
         });
     }
     for (const ScheduledDeposit& d : deposits) {
         const Package& p = batch[d.index];
+        run.stats.crossings += d.crossings;
         const double added = std::min(d.plan.added, p.volume);
         ++run.stats.deposits;
-        run.stats.volumeAdded += added;
+        run.stats.volumeDeposited += d.plan.added;
         const double remainder = p.volume - added;
         if (remainder <= run.minVolume) {
             run.stats.volumeDiscarded += remainder;
@@ -333,7 +437,7 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& set
     mSurface = mSolid->deepCopy();
     mSurface->setName("surface");
     checkGrids();
-    mObjectBox = insideWorldBox(*mSolid);
+    mSurfaceVolume = levelSetVolume(*mSurface);
 }
 
 Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr surface,
@@ -347,7 +451,7 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr su
         throw InvalidInput("emission carry must lie in [0, 1), got " + std::to_string(carry));
     }
     checkGrids();
-    mObjectBox = insideWorldBox(*mSolid);
+    mSurfaceVolume = levelSetVolume(*mSurface);
     if (mSettings.wind.speed > 0.0 && !windState.empty()) {
         mWind = std::make_shared<WindField>(activeWorldBox(*mSolid), mSettings.wind);
         mWind->importState(windState);
@@ -439,23 +543,31 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     run.context.wind = wind.get();
     stage.lap();  // the solve is timed by itself (stats.wind.seconds), not as emission
 
-    // The patch covers the objects' footprint and sits just above the current snow surface; in wind it
-    // is widened upwind by the drift over the fall height (wind / v_t per metre of fall), so open
-    // ground downwind receives the same snowfall as in still air.
+    // The patch covers the footprint of the objects with their snow (phi_D < 0, so snow grown outward
+    // still gets snowfall) and sits just above the current snow surface; in wind it is widened upwind
+    // by the drift over the fall height (wind / v_t per metre of fall), so open ground downwind
+    // receives the same snowfall as in still air.
     const openvdb::BBoxd surfaceBox = activeWorldBox(*work);
+    const openvdb::BBoxd snowBox = insideWorldBox(*work);
     const double patchZ = surfaceBox.max().z() + dx;
-    const Vec3d drift = wind ? wind->globalWind() * ((patchZ - mObjectBox.min().z()) / mSettings.terminalSpeed)
+    const Vec3d drift = wind ? wind->globalWind() * ((patchZ - snowBox.min().z()) / mSettings.terminalSpeed)
                              : Vec3d(0.0);
-    Vec3d patchLo = mObjectBox.min(), patchHi = mObjectBox.max();
+    Vec3d patchLo = snowBox.min(), patchHi = snowBox.max();
     for (int axis = 0; axis < 2; ++axis) {
         if (drift[axis] > 0.0) patchLo[axis] -= drift[axis];
         else patchHi[axis] -= drift[axis];
     }
     const double patchX = patchHi.x() - patchLo.x();
     const double patchY = patchHi.y() - patchLo.y();
-    const double margin = 2.0 * mSettings.radius;
-    run.context.domain.lo = Vec3d(patchLo.x() - margin, patchLo.y() - margin, mObjectBox.min().z());
-    run.context.domain.hi = Vec3d(patchHi.x() + margin, patchHi.y() + margin, 0.0);
+    // A package is lost only once it has left everything it could still land on: the patch and phi_D's
+    // narrow band (plus its own radius) sideways, the band's floor below.
+    const double margin = mSettings.radius;
+    for (int axis = 0; axis < 2; ++axis) {
+        run.context.domain.lo[axis] = std::min(patchLo[axis], surfaceBox.min()[axis]) - margin;
+        run.context.domain.hi[axis] = std::max(patchHi[axis], surfaceBox.max()[axis]) + margin;
+    }
+    run.context.domain.lo[2] = surfaceBox.min().z() - margin;
+    run.context.solid = mSolid.get();
 
     const double vPackage = packageVolume(mSettings);
     const double wanted = mSettings.snowfall * patchX * patchY / vPackage + mCarry;
@@ -505,6 +617,11 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     openvdb::tools::pruneLevelSet(work->tree());
     run.stats.timeReinit += stage.lap();
 
+    // What phi_D grew by, by OpenVDB's own measure, so the statistics add up to V(phi_D) - V(phi_S)
+    // exactly; the deposits' own measures (volumeDeposited) drive the remainders.
+    const double volume = levelSetVolume(*work);
+    run.stats.volumeAdded = volume - mSurfaceVolume;
+    mSurfaceVolume = volume;
     mSurface = work;
     mWind = wind;
     mFrame += 1;

@@ -35,6 +35,20 @@ inline std::uint64_t mixSeed(std::uint64_t a, std::uint64_t b)
 
 enum class PackageKind { Wind, Slide };
 
+/// DepositDomain::Hold: a deposit's domain starts at kHoldDomain package radii (a mound 1.15 r high on
+/// level ground) and grows up to kHoldMaxDomain to hold the whole package: on a fresh plane that holds
+/// it on any slope 4 degrees or more inside the limit (3 r would need 10: plates 10 degrees inside the
+/// limit kept 76-90% with 3 r, 87-94% with 4 r).
+constexpr double kHoldDomain = 2.0;
+constexpr double kHoldMaxDomain = 4.0;
+/// DepositDomain::Hold: a deposit whose centre would move in by at most this (voxels) rests on the
+/// surface instead, its floor reaching this much further below its rim's lowest point. Measured on the
+/// Figure 9 spheres at -2 / -8 C, where the cap's 1-voxel layer ends and the unstable share of the snow
+/// surface at -8 C: never resting 68 / 50 deg, 0.000; resting below 0.5 voxel 74 / 58 deg, 0.040; below
+/// 1 voxel 79 / 62 deg, 0.127 (the rim of a deposit on a curved surface leaves a step that high).
+constexpr double kHoldRest = 0.5;
+constexpr double kHoldFloor = 0.25;
+
 /// A sphere of snow of a given volume; its radius follows from the volume.
 struct Package
 {
@@ -56,15 +70,19 @@ struct DepositSite
     openvdb::Vec3d lowest;        ///< lowest point of the domain's boundary circle, for the remainder
     double angle = 0.0;           ///< theta at x_s, degrees
     double radius = 0.0;          ///< radius of the deposit's domain (see DepositDomain)
+    double floor = -1.0;          ///< depth of the shape's floor under its base; < 0: a voxel
 };
 
 /// How a trace ended, and what happened on the way.
 struct TraceOutcome
 {
-    enum class End { Deposit, LeftDomain, OutOfSteps } end = End::OutOfSteps;
+    /// Blocked: every way on would pass through a solid (a gap narrower than the package, a point
+    /// inside an object with no surface near); the package is counted as lost rather than put through.
+    enum class End { Deposit, LeftDomain, OutOfSteps, Blocked } end = End::OutOfSteps;
     DepositSite site;
     int reemitted = 0;
     int skipped = 0;
+    int crossings = 0;  ///< moves whose path crossed phi_S (the audit of the free-path invariant; 0)
     bool slid = false;
 };
 

@@ -3,8 +3,10 @@
 #include "snow/AngleOfRepose.h"
 #include "snow/ShapeFunction.h"
 
+
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 namespace snow::_internal {
 
@@ -50,7 +52,8 @@ static inline Vec3d airAt(const TraceContext& c, const Vec3d& p) { return c.wind
 
 /// Wind package: first-order steps of the drag model dv/dt = g + (u(x) - v) / tau, tau = v_t / |g|
 /// (drag taken implicitly, so a step longer than tau cannot overshoot), until |phi| <= r.
-bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, SurfaceProbe& probe, Random& random)
+bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, SurfaceProbe& probe, Random& random,
+                      PathAudit* audit)
 {
     const double r = p.radius();
     const double tau = c.settings->terminalSpeed / kGravity;
@@ -64,7 +67,9 @@ bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, Surfac
         const double step = std::min(std::max(phi - r, 0.25 * c.voxelSize), maxStep);
         const double speed = std::max(velocity.length(), 1e-6);
         const double dt = step / speed;
+        const Vec3d from = p.position;
         p.position += velocity * dt;
+        if (audit) (*audit)(from, p.position);
         Vec3d air = airAt(c, p.position);
         if (c.settings->flutter > 0.0) {  // seeded gusts on top of the mean wind
             air += Vec3d(random.uniform() - 0.5, random.uniform() - 0.5, random.uniform() - 0.5) *
@@ -81,10 +86,41 @@ static double depositRadius(const Package& p, double theta, const TraceContext& 
 {
     const double r = p.radius();
     if (c.settings->depositDomain == DepositDomain::PackageSphere) return r;
+    if (c.settings->depositDomain == DepositDomain::Hold) return kHoldDomain * r;
     const double heightRatio = ShapeFunction::stableHeight(1.0, theta, c.angleOfRepose);  // h / r, <= 1
     if (heightRatio <= 0.0) return r;
     const double fit = std::cbrt(p.volume / (M_PI * heightRatio * ShapeFunction::volumeFactor(c.settings->alpha)));
     return std::clamp(fit, r, 2.0 * r);
+}
+
+Vec3d dropDirection(const Vec3d& x, const Vec3d& axis, double radius, double dx, SurfaceProbe& probe,
+                    Random& random)
+{
+    const Vec3d e1 = anyPerpendicular(axis), e2 = axis.cross(e1);
+    const double start = 2.0 * M_PI * random.uniform();
+    double highest = 0.25 * dx;
+    Vec3d heading(0.0);
+    for (int k = 0; k < 32; ++k) {
+        const double a = start + 2.0 * M_PI * k / 32;
+        const Vec3d u = e1 * std::cos(a) + e2 * std::sin(a);
+        const double phi = probe.value(x + u * radius);
+        if (phi > highest) highest = phi, heading = u;
+    }
+    return heading;
+}
+
+bool findHoldSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe, Random& random,
+                  DepositSite& site)
+{
+    if (!findDepositSite(xs, n, r, dx, probe, random, site)) return false;
+    site.radius = r;
+    const double moved = (site.centre - xs).length();
+    if (moved <= kHoldRest * dx) {
+        site.lowest += xs - site.centre;  // the same heading from the resting centre
+        site.centre = xs;
+        site.floor = moved + kHoldFloor * dx;
+    }
+    return true;
 }
 
 bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe,
@@ -124,71 +160,142 @@ bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, Surfa
     return true;
 }
 
+namespace {
+
+/// The rule's deposit site at the stable surface point @a x (normal @a n, angle @a theta), or false
+/// when there is no room for one.
+bool chooseDepositSite(const Package& p, const Vec3d& x, const Vec3d& n, const Vec3d& axis, double theta,
+                       int failedTests, const TraceContext& c, SurfaceProbe& probe, Random& random,
+                       PathAudit& audit, DepositSite& site)
+{
+    if (c.settings->depositDomain == DepositDomain::Hold) {
+        // The paper's inward move, so the deposit's rim lies inside phi_D and the raise cannot hang over
+        // anything. Where the full domain's rim will not go in (next to an edge), the site first moves
+        // away from the drop, up to one domain radius along the surface, before the domain shrinks: a
+        // package landing at a table's edge stays on the table. Its height and size are fitted to the
+        // package when it is planned (Buildup.cc).
+        const double radius = kHoldDomain * p.radius();
+        Vec3d at = x, normal = n, away(0.0);
+        for (double walked = 0.0;; walked += c.voxelSize) {
+            if (findHoldSite(at, axis, radius, c.voxelSize, probe, random, site)) {
+                site.angle = theta;
+                return true;
+            }
+            const Vec3d drop = dropDirection(at, axis, radius, c.voxelSize, probe, random);
+            if (drop.lengthSqr() > 0.0) away = -drop;  // once the drop fades, on the same way
+            if (walked >= radius + c.voxelSize || away.lengthSqr() == 0.0 ||
+                walkOnSurface(probe, at, normal, away, c.voxelSize, c.voxelSize, audit) < 0.5 * c.voxelSize) {
+                break;
+            }
+        }
+    }
+    // A smaller domain where the full one finds no room (next to a sharp edge, where the boundary
+    // circle never gets inside, or in a pit): a small deposit plus a remainder beats sliding off.
+    // FitVolume shrinks at once, the paper's rule only for a package that keeps failing.
+    const double r = p.radius();
+    const bool hold = c.settings->depositDomain == DepositDomain::Hold;
+    const bool shrink = c.settings->depositDomain != DepositDomain::PackageSphere || failedTests >= kShrinkAfterFailures;
+    const double smallest = shrink ? 1.5 * c.voxelSize : r;
+    const double widest = hold ? depositRadius(p, theta, c) / 1.5 : depositRadius(p, theta, c);  // Hold tried it
+    for (double domain = widest; domain >= std::min(smallest, r); domain /= 1.5) {
+        const bool found = hold ? findHoldSite(x, axis, domain, c.voxelSize, probe, random, site)
+                                : findDepositSite(x, n, domain, c.voxelSize, probe, random, site);
+        if (found) {
+            site.angle = theta;
+            site.radius = domain;
+            return true;
+        }
+    }
+    return false;
+}
+
+} // namespace
+
 TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe)
 {
     TraceOutcome outcome;
+    PathAudit audit(c.solid, c.voxelSize);
+    std::optional<SurfaceProbe> solid;
+    if (c.solid) solid.emplace(*c.solid);
     Random random(p.id ^ 0xD1B54A32D192ED03ull);
+    const double dx = c.voxelSize;
     // Start at terminal speed, carried by the air where it starts.
     Vec3d velocity = airAt(c, p.position) + Vec3d(0, 0, -c.settings->terminalSpeed);
     const double r = p.radius();
     int failedTests = 0;  // consecutive stable points without room for a deposit
+    auto finish = [&](TraceOutcome::End end) {
+        outcome.end = end;
+        outcome.crossings = audit.crossings();
+        return outcome;
+    };
+    auto blocked = [&]() { return finish(TraceOutcome::End::Blocked); };
     while (p.steps < c.settings->maxSteps) {
         if (p.kind == PackageKind::Wind) {
-            if (!fallUntilContact(p, velocity, c, probe, random)) {
-                outcome.end = c.domain.contains(p.position) ? TraceOutcome::End::OutOfSteps
-                                                            : TraceOutcome::End::LeftDomain;
-                return outcome;
+            if (!fallUntilContact(p, velocity, c, probe, random, &audit)) {
+                return finish(c.domain.contains(p.position) ? TraceOutcome::End::OutOfSteps
+                                                            : TraceOutcome::End::LeftDomain);
             }
             p.kind = PackageKind::Slide;
         }
         ++p.steps;
         Vec3d x = p.position, n;
-        if (!probe.closestPoint(x, n)) {  // no usable gradient: let it fall on
+        if (!probe.closestPoint(x, n)) {
+            // No gradient: beyond the narrow band. In the air it falls on; inside an object there is no
+            // surface near to go to, and marching through it is what put snow under roofs.
+            if (probe.value(p.position) < 0.0) return blocked();
             p.kind = PackageKind::Wind;
-            p.position -= Vec3d(0, 0, c.voxelSize);
             continue;
         }
+        // The nearest surface must not lie behind a solid. A package buried by a later deposit of its
+        // batch (a remainder's start) digs out through that fresh snow: only the objects count then.
+        const bool buried = probe.value(p.position) < -kFreePathDepth * dx;
+        if (!segmentIsFree(buried && solid ? *solid : probe, p.position, x, dx)) return blocked();
+        audit(p.position, x);
+        p.position = x;
         if (n.z() < 0.0) {  // a downward-facing surface cannot hold it: nudge off, it falls again
             // In a gap narrower than the package it falls straight back onto the same face: stuck.
             if (outcome.reemitted >= kMaxNudges) break;
-            p.position = x + n * (r + c.voxelSize);
+            const double away = freeDistance(probe, x, n, r + dx, dx);
+            if (away < 0.5 * dx) return blocked();
+            p.position = x + n * away;
+            audit(x, p.position);
             p.kind = PackageKind::Wind;
             velocity = airAt(c, p.position) + Vec3d(0, 0, -c.settings->terminalSpeed);
             ++outcome.reemitted;
             continue;
         }
-        const double theta = surfaceAngle(n.z());
+        // The paper judges stability at the surface point. The default rule also judges it, and
+        // orients the deposit, at the deposit's own scale (the mean normal over its domain), so a bump
+        // of earlier snow does not tilt a deposit on level ground, and a steep face next to a level
+        // edge holds nothing.
+        const bool hold = c.settings->depositDomain == DepositDomain::Hold;
+        const Vec3d axis = hold ? probe.meanNormal(x, n, kHoldDomain * r) : n;
+        const double theta = hold ? std::min(surfaceAngle(axis.z()), surfaceAngle(n.z())) : surfaceAngle(n.z());
         if (isStable(theta, c.angleOfRepose)) {
-            // A smaller domain where the full one finds no room (next to a sharp edge, where the boundary
-            // circle never gets inside, or in a pit): a small deposit plus a remainder beats sliding off.
-            // FitVolume shrinks at once, the paper's rule only for a package that keeps failing.
-            const bool shrink = c.settings->depositDomain == DepositDomain::FitVolume ||
-                                failedTests >= kShrinkAfterFailures;
-            const double smallest = shrink ? 1.5 * c.voxelSize : r;
-            for (double domain = depositRadius(p, theta, c); domain >= std::min(smallest, r); domain /= 1.5) {
-                if (findDepositSite(x, n, domain, c.voxelSize, probe, random, outcome.site)) {
-                    outcome.site.angle = theta;
-                    outcome.site.radius = domain;
-                    outcome.end = TraceOutcome::End::Deposit;
-                    p.position = x;
-                    return outcome;
-                }
+            if (chooseDepositSite(p, x, n, axis, theta, failedTests, c, probe, random, audit, outcome.site)) {
+                return finish(TraceOutcome::End::Deposit);
             }
             ++outcome.skipped;
             ++failedTests;
         } else {
             failedTests = 0;
         }
-        // Unstable (or no room to deposit): slide one voxel along gravity in the tangent plane.
-        p.position = x + downhill(n, random) * c.voxelSize;
-        outcome.slid = true;
-        if (!c.domain.contains(p.position)) {
-            outcome.end = TraceOutcome::End::LeftDomain;
-            return outcome;
+        // Unstable (or no room to deposit): slide one voxel along gravity in the tangent plane, staying
+        // on the surface; off an edge, into the air beside it (it falls from there).
+        const Vec3d step = downhill(n, random) * dx;
+        Vec3d on = x, normal = n;
+        if (stepOnSurface(probe, on, normal, step, dx)) {
+            p.position = on;
+        } else if (probe.value(x + step) >= 0.0 && segmentIsFree(probe, x, x + step, dx)) {
+            p.position = x + step;
+        } else {
+            return blocked();
         }
+        audit(x, p.position);
+        outcome.slid = true;
+        if (!c.domain.contains(p.position)) return finish(TraceOutcome::End::LeftDomain);
     }
-    outcome.end = TraceOutcome::End::OutOfSteps;
-    return outcome;
+    return finish(TraceOutcome::End::OutOfSteps);
 }
 
 } // namespace snow::_internal

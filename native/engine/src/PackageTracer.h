@@ -3,6 +3,7 @@
 #pragma once
 
 #include "Package.h"
+#include "SurfacePath.h"
 #include "SurfaceProbe.h"
 
 #include "snow/Buildup.h"
@@ -29,14 +30,19 @@ struct TraceContext
     double angleOfRepose = 0.0;  ///< degrees
     double voxelSize = 0.0;
     const WindField* wind = nullptr;  ///< null: still air
+    /// phi_S: guards a buried package's way out and audits that no move crosses an object
+    /// (TraceOutcome::crossings); null: neither.
+    const openvdb::FloatGrid* solid = nullptr;
 };
 
 /// Follow a wind package until it touches phi_D (|phi| <= r, true) or leaves the domain or runs out
 /// of steps (false); @a velocity is its velocity, updated in place.
 bool fallUntilContact(Package& package, openvdb::Vec3d& velocity, const TraceContext& context,
-                      SurfaceProbe& probe, Random& random);
+                      SurfaceProbe& probe, Random& random, PathAudit* audit = nullptr);
 
-/// Trace @a package (position, volume and step count are updated in place).
+/// Trace @a package (position, volume and step count are updated in place). Every move is checked to
+/// stay in free space (SurfacePath.h); a package that cannot move on without crossing a solid ends
+/// Blocked.
 TraceOutcome tracePackage(Package& package, const TraceContext& context, SurfaceProbe& probe);
 
 /// Section 4.4: from a stable surface point, move the centre inwards along -n by the largest phi on the
@@ -44,5 +50,20 @@ TraceOutcome tracePackage(Package& package, const TraceContext& context, Surface
 /// Returns false when the test fails (the package then moves on).
 bool findDepositSite(const openvdb::Vec3d& surfacePoint, const openvdb::Vec3d& normal, double radius,
                      double voxelSize, SurfaceProbe& probe, Random& random, DepositSite& site);
+
+/// findDepositSite() for DepositDomain::Hold: where the centre moved in by no more than kHoldRest voxels
+/// (the sagitta of a curved surface, a faint bump) the deposit rests on the surface instead, its floor
+/// just reaching the rim: moving in there swallowed the low deposits near the limit slope, and caps
+/// ended 15 degrees short of it.
+bool findHoldSite(const openvdb::Vec3d& surfacePoint, const openvdb::Vec3d& normal, double radius,
+                  double voxelSize, SurfaceProbe& probe, Random& random, DepositSite& site);
+
+/// The unit direction, in the tangent plane of @a axis, towards the lowest part of the surface round
+/// the circle of @a radius about @a x; zero where it all lies within a quarter voxel of the plane. The
+/// circle is sampled from a random angle on, so ties (level ground, a straight edge) favour no
+/// direction: from a fixed start, still air drifted snow towards +X (Figure 12's buildings had 15% less
+/// on their -X sides).
+openvdb::Vec3d dropDirection(const openvdb::Vec3d& x, const openvdb::Vec3d& axis, double radius,
+                             double voxelSize, SurfaceProbe& probe, Random& random);
 
 } // namespace snow::_internal

@@ -51,6 +51,29 @@ public:
         return true;
     }
 
+    /// The surface's normal at the scale @a radius around the surface point @a x (unit normal @a n): the
+    /// normal of the plane through the surface points nearest to 8 points on the circle of that radius
+    /// in its tangent plane (Newell's polygon normal), leaving out points whose normal is more than 45
+    /// degrees from @a n (a rounded corner, a wall). It sees through bumps smaller than the circle: the
+    /// flank of a fresh deposit on level ground reads level, a small ledge on a wall as the wall, and a
+    /// table's border stays level (a mean of the gradients round the circle tilted it by 20 degrees).
+    openvdb::Vec3d meanNormal(const openvdb::Vec3d& x, const openvdb::Vec3d& n, double radius)
+    {
+        const openvdb::Vec3d axis = std::abs(n.x()) < 0.9 ? openvdb::Vec3d(1, 0, 0) : openvdb::Vec3d(0, 1, 0);
+        const openvdb::Vec3d e1 = (axis - n * axis.dot(n)).unit(), e2 = n.cross(e1);
+        openvdb::Vec3d ring[8], sum(0.0);
+        int count = 0;
+        for (int k = 0; k < 8; ++k) {
+            const double a = M_PI * k / 4.0;
+            openvdb::Vec3d q = x + (e1 * std::cos(a) + e2 * std::sin(a)) * radius, qn;
+            if (closestPoint(q, qn, 2) && qn.dot(n) > 0.7) ring[count++] = q;  // not a corner or a wall
+        }
+        for (int k = 0; k < count; ++k) sum += (ring[k] - x).cross(ring[(k + 1) % count] - x);
+        const double len = sum.length();
+        if (count < 3 || len < 1e-12) return n;
+        return sum.dot(n) >= 0.0 ? sum / len : -sum / len;
+    }
+
 private:
     openvdb::math::BoxStencil<const openvdb::FloatGrid> mStencil;
     double mInvDx;

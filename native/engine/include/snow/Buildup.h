@@ -12,15 +12,23 @@
 
 namespace snow {
 
-/// How large a region one deposit may raise.
+/// How a stable site turns a package into snow: the size of the region one deposit may raise, and
+/// where what it cannot hold goes.
 enum class DepositDomain {
+    /// The default, a documented departure from the paper: the deposit rests on the surface where the
+    /// package landed (no inward move), is bounded below by the surface it rests on (so it never hangs
+    /// over an edge), and its height and then its domain (2 to 3 r) are fitted by measurement until it
+    /// holds the whole package. Only where even 3 r cannot hold it (within ~10 degrees of the limit
+    /// slope, at edges, on ridges) is a remainder passed on, and it goes downhill (or off the edge),
+    /// never in a random direction on level ground. The paper's rule sheds most of a level plate's snow.
+    Hold,
     /// The paper's rule: the package's own sphere. A stable shape there holds at most ~22% of the
-    /// package (V_s <= 0.91 r^3 of 4.19 r^3), so each package becomes a chain of ~10-15 deposits whose
-    /// remainders hop outwards ~10 r in all: on a level 2.5 m field with r = 5 cm, 48% of the snow hopped
-    /// off the edges and the middle came out 6% thin.
+    /// package (V_s <= 0.91 r^3 of 4.19 r^3), so each package becomes a chain of ~10-30 deposits whose
+    /// remainders hop ~10 r in all, in a random direction on level ground: a level 0.8 x 1.2 m plate
+    /// keeps about half of its snow.
     PackageSphere,
-    /// A sphere grown until one stable shape holds the whole package (1.66 r on level ground), at most
-    /// twice the package radius; only steep sites, where the stable height is small, leave remainders.
+    /// The paper's inward move with a sphere grown until one stable shape holds the package (1.66 r on
+    /// level ground), at most 2.5 r; remainders go to the lowest boundary point as in the paper.
     FitVolume,
 };
 
@@ -36,7 +44,7 @@ struct BuildupSettings
     std::uint64_t seed = 0;        ///< same seed, same snow, on any number of threads
     double minPackageVolume = 0.0; ///< remainders at or below this are not traced (m^3); 0 = a quarter voxel
     int maxSteps = 5000;           ///< steps a package may take before it counts as lost
-    DepositDomain depositDomain = DepositDomain::PackageSphere;
+    DepositDomain depositDomain = DepositDomain::Hold;
     WindSettings wind;             ///< speed 0 (the default): still air
     double flutter = 0.0;          ///< amplitude of seeded random gusts on wind packages (m/s)
 };
@@ -56,8 +64,11 @@ struct FrameStats
     std::int64_t lost = 0;         ///< packages that left the domain or ran out of steps
     std::int64_t stuck = 0;        ///< of those, the ones that ran out of steps inside the domain
     std::int64_t remainders = 0;   ///< smaller slide packages made from deposit remainders
+    std::int64_t blocked = 0;      ///< of the lost, the ones whose every way on crossed a solid
+    std::int64_t crossings = 0;    ///< package moves whose path crossed phi_S: the invariant, always 0
     double volumeEmitted = 0.0;
-    double volumeAdded = 0.0;      ///< sum of the volumes each raise really added, measured on phi_D
+    double volumeAdded = 0.0;      ///< what V(phi_D) grew by (OpenVDB's LevelSetMeasure), re-initialization included
+    double volumeDeposited = 0.0;  ///< the sum of what each raise added, by its own measure (smeared Heaviside)
     double volumeLost = 0.0;       ///< carried out of the domain
     double volumeDiscarded = 0.0;  ///< remainders at or below the minimum package volume
     double timeEmit = 0.0, timeTrace = 0.0, timeDeposit = 0.0, timeReinit = 0.0, timeTotal = 0.0;
@@ -116,7 +127,7 @@ private:
     int mFrame = 0;
     double mCarry = 0.0;
     std::shared_ptr<WindField> mWind;  ///< null in still air
-    openvdb::BBoxd mObjectBox;         ///< world box of phi_S < 0: where snow is emitted
+    double mSurfaceVolume = 0.0;       ///< V(phi_D) after the last complete frame
 };
 
 /// Limit TBB's worker threads for all following engine calls; 0 restores the default (all cores).

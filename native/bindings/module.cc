@@ -202,6 +202,7 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["wind_divergence"] = s.wind.maxDivergence;
     d["wind_converged"] = s.wind.converged;
     d["wind_solid_cells"] = s.wind.solidCells;
+    d["wind_thin_faces"] = s.wind.thinFaces;
     d["time_wind"] = s.wind.seconds;
     return d;
 }
@@ -418,6 +419,7 @@ PYBIND11_MODULE(_core, m)
             d["max_divergence"] = st.maxDivergence;
             d["converged"] = st.converged;
             d["solid_cells"] = st.solidCells;
+            d["thin_faces"] = st.thinFaces;
             d["seconds"] = st.seconds;
             return d;
         })
@@ -442,19 +444,28 @@ PYBIND11_MODULE(_core, m)
         })
         .def("max_divergence", &snow::WindField::maxDivergence)
         .def("solid_face_flux", [](const snow::WindField& w) {
-            // Largest |velocity| on a face of a solid cell: must be 0.
+            // Largest |velocity| on a closed face (of a solid cell, or one a thin solid closes): must be 0.
             double worst = 0.0;
             const auto d = w.dims();
-            for (int k = 0; k < d[2]; ++k)
-                for (int j = 0; j < d[1]; ++j)
-                    for (int i = 0; i < d[0]; ++i) {
-                        if (!w.isSolid(i, j, k)) continue;
-                        worst = std::max({worst, std::abs(double(w.face(0, i, j, k))), std::abs(double(w.face(0, i + 1, j, k))),
-                                          std::abs(double(w.face(1, i, j, k))), std::abs(double(w.face(1, i, j + 1, k))),
-                                          std::abs(double(w.face(2, i, j, k))), std::abs(double(w.face(2, i, j, k + 1)))});
-                    }
+            for (int axis = 0; axis < 3; ++axis)
+                for (int k = 0; k < d[2] + (axis == 2); ++k)
+                    for (int j = 0; j < d[1] + (axis == 1); ++j)
+                        for (int i = 0; i < d[0] + (axis == 0); ++i)
+                            if (w.isClosed(axis, i, j, k)) worst = std::max(worst, std::abs(double(w.face(axis, i, j, k))));
             return worst;
-        });
+        })
+        .def("closed_faces", [](const snow::WindField& w, int axis) {
+            if (axis < 0 || axis > 2) throw py::value_error("axis must be 0, 1 or 2");
+            const auto d = w.dims();
+            const int n[3] = {d[0] + (axis == 0), d[1] + (axis == 1), d[2] + (axis == 2)};
+            py::array_t<bool> out({py::ssize_t(n[0]), py::ssize_t(n[1]), py::ssize_t(n[2])});
+            auto v = out.mutable_unchecked<3>();
+            for (int i = 0; i < n[0]; ++i)
+                for (int j = 0; j < n[1]; ++j)
+                    for (int k = 0; k < n[2]; ++k) v(i, j, k) = w.isClosed(axis, i, j, k);
+            return out;
+        }, py::arg("axis"), "Which faces normal to the axis no air passes, indexed [i, j, k] (face i lies "
+                            "between cells i-1 and i along that axis).");
 
     py::class_<snow::BuildupSettings>(m, "BuildupSettings")
         .def(py::init<>())

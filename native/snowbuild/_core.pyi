@@ -157,7 +157,8 @@ def required_half_width(radius: float, voxel_size: float) -> float:
     """Narrow-band half width (voxels) the collision test |phi| <= r needs: max(3, ceil(r / dx) + 2)."""
 
 class WindField:
-    """A Stable-Fluids wind field (staggered grid) around a scene; solid where phi_D < 0."""
+    """A Stable-Fluids wind field (staggered grid) around a scene; solid where phi_D < 0, and closed faces
+    wherever a solid lies between two cell centres (a wall thinner than a cell still blocks the air)."""
     def __init__(self, surface: LevelSet, settings: BuildupSettings) -> None: ...
     def solve(self) -> dict[str, float | int | bool]: ...
     def velocity(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
@@ -168,7 +169,10 @@ class WindField:
     @property
     def origin(self) -> tuple[float, float, float]: ...
     def max_divergence(self) -> float: ...
-    def solid_face_flux(self) -> float: ...
+    def solid_face_flux(self) -> float:
+        """Largest |velocity| on a closed face (of a solid cell, or closed by a thin solid): 0."""
+    def closed_faces(self, axis: int) -> "numpy.ndarray":
+        """Booleans [i, j, k] over the faces normal to axis: True where no air passes."""
 
 def set_thread_count(n: int) -> None:
     """Limit TBB to n threads for the following calls (0 = all cores)."""

@@ -12,7 +12,7 @@ constexpr int kSmoothingSweeps = 2;  // red-black pairs before and after the coa
 constexpr int kCoarsestSweeps = 16;
 constexpr int kCoarsestCells = 4;    // stop coarsening at this many cells along the shortest axis
 
-/// The six neighbours' offsets of a cell in a level of @a n cells.
+/// The six neighbours' offsets of a cell in a level of @a n cells, in the order -x, +x, -y, +y, -z, +z.
 struct Strides
 {
     std::ptrdiff_t d[6];
@@ -24,13 +24,24 @@ struct Strides
     }
 };
 
+/// The conductance of face @a f (in Strides order) of cell @a c: a face is stored once, on its low cell.
+inline float conductance(const std::vector<float> (&weight)[3], const Strides& s, std::size_t c, int f)
+{
+    return weight[f / 2][f & 1 ? c : std::size_t(std::ptrdiff_t(c) + s.d[f])];
+}
+
 } // namespace
 
-PressureMultigrid::PressureMultigrid(const int n[3], std::vector<PressureCell> cells)
+PressureMultigrid::PressureMultigrid(const int n[3], std::vector<PressureCell> cells,
+                                     const std::vector<std::uint8_t>& open)
 {
     Level fine;
     std::copy(n, n + 3, fine.n);
     fine.cell = std::move(cells);
+    for (int a = 0; a < 3; ++a) {
+        fine.weight[a].resize(fine.cell.size());
+        for (std::size_t c = 0; c < open.size(); ++c) fine.weight[a][c] = (open[c] >> a) & 1 ? 1.0f : 0.0f;
+    }
     computeDiagonal(fine);
     mLevels.push_back(std::move(fine));
     while (std::min({mLevels.back().n[0], mLevels.back().n[1], mLevels.back().n[2]}) > kCoarsestCells) {
@@ -47,9 +58,11 @@ void PressureMultigrid::computeDiagonal(Level& level)
     const Strides s(level.n);
     for (std::size_t c = 0; c < size; ++c) {
         if (level.cell[c] != PressureCell::Fluid) continue;  // fluid cells never lie on the outer layer
-        int count = 0;
-        for (std::ptrdiff_t d : s.d) count += level.cell[std::size_t(std::ptrdiff_t(c) + d)] != PressureCell::Solid;
-        level.diag[c] = float(std::max(count, 1));
+        float sum = 0.0f;
+        for (int f = 0; f < 6; ++f) {
+            if (level.cell[std::size_t(std::ptrdiff_t(c) + s.d[f])] != PressureCell::Solid) sum += conductance(level.weight, s, c, f);
+        }
+        level.diag[c] = sum > 0.0f ? sum : 1.0f;  // a cell walled in on all sides: decoupled, any diagonal
     }
 }
 
@@ -75,6 +88,27 @@ PressureMultigrid::Level PressureMultigrid::coarsen(const Level& fine)
                 coarse.cell[coarse.index(i, j, k)] =
                     open || edge ? PressureCell::Open : (fluid ? PressureCell::Fluid : PressureCell::Solid);
             }
+    // A coarse face covers the 2 x 2 fine faces between the children that touch it; its conductance
+    // is their mean (1 when all are open, as the unit stencil had before faces carried one).
+    for (int a = 0; a < 3; ++a) {
+        coarse.weight[a].assign(coarse.cell.size(), 0.0f);
+        const int b = (a + 1) % 3, c = (a + 2) % 3;
+        for (int k = 0; k < coarse.n[2]; ++k)
+            for (int j = 0; j < coarse.n[1]; ++j)
+                for (int i = 0; i < coarse.n[0]; ++i) {
+                    int f[3] = {2 * i, 2 * j, 2 * k};
+                    f[a] += 1;  // the children on the +a side of this coarse cell
+                    if (f[a] + 1 >= fine.n[a]) continue;
+                    float sum = 0.0f;
+                    for (int t = 0; t < 4; ++t) {
+                        int g[3] = {f[0], f[1], f[2]};
+                        g[b] += t & 1;
+                        g[c] += t >> 1;
+                        if (g[b] < fine.n[b] && g[c] < fine.n[c]) sum += fine.weight[a][fine.index(g[0], g[1], g[2])];
+                    }
+                    coarse.weight[a][coarse.index(i, j, k)] = 0.25f * sum;
+                }
+    }
     computeDiagonal(coarse);
     return coarse;
 }
@@ -88,9 +122,9 @@ void PressureMultigrid::smooth(const Level& level, Vectors& v, int colour)
                 const std::size_t c = level.index(i, j, k);
                 if (level.cell[c] != PressureCell::Fluid) continue;
                 float sum = v.b[c];
-                for (std::ptrdiff_t d : s.d) {
-                    const std::size_t nb = std::size_t(std::ptrdiff_t(c) + d);
-                    if (level.cell[nb] == PressureCell::Fluid) sum += v.x[nb];
+                for (int f = 0; f < 6; ++f) {
+                    const std::size_t nb = std::size_t(std::ptrdiff_t(c) + s.d[f]);
+                    if (level.cell[nb] == PressureCell::Fluid) sum += conductance(level.weight, s, c, f) * v.x[nb];
                 }
                 v.x[c] = sum / level.diag[c];
             }
@@ -107,9 +141,9 @@ void PressureMultigrid::residual(const Level& level, Vectors& v)
             return;
         }
         float ax = level.diag[c] * v.x[c];
-        for (std::ptrdiff_t d : s.d) {
-            const std::size_t nb = std::size_t(std::ptrdiff_t(c) + d);
-            if (level.cell[nb] == PressureCell::Fluid) ax -= v.x[nb];
+        for (int f = 0; f < 6; ++f) {
+            const std::size_t nb = std::size_t(std::ptrdiff_t(c) + s.d[f]);
+            if (level.cell[nb] == PressureCell::Fluid) ax -= conductance(level.weight, s, c, f) * v.x[nb];
         }
         v.r[c] = v.b[c] - ax;
     });

@@ -16,7 +16,9 @@ enum class PressureCell : std::uint8_t {
 };
 
 /// One symmetric V-cycle on a hierarchy of cell grids, each coarse cell standing for 2 x 2 x 2 fine
-/// ones (Open if any child is, else Fluid if any child is). Red-black Gauss-Seidel smoothing, run in
+/// ones (Open if any child is, else Fluid if any child is). Each face carries a conductance: 1 or 0 on
+/// the fine grid (0 where a solid closes it, also one thinner than a cell), and on a coarse grid the
+/// mean of the four fine faces it covers, so a thin wall the fine grid sees is not lost when coarsening. Red-black Gauss-Seidel smoothing, run in
 /// the reverse colour order after the coarse correction, keeps the preconditioner symmetric, as CG
 /// needs; it is deterministic on any number of threads. The fine grid's outermost cells must be Open.
 class PressureMultigrid
@@ -30,8 +32,10 @@ public:
         std::vector<Vectors> levels;
     };
 
-    /// @a cells holds n[0] * n[1] * n[2] kinds, x fastest.
-    PressureMultigrid(const int n[3], std::vector<PressureCell> cells);
+    /// @a cells holds n[0] * n[1] * n[2] kinds, x fastest; bit a of @a open[c] says whether air can
+    /// pass the face between cell c and its +a neighbour (0 on faces of solid cells and faces a solid
+    /// between the two cell centres closes).
+    PressureMultigrid(const int n[3], std::vector<PressureCell> cells, const std::vector<std::uint8_t>& open);
 
     /// Zeroed vectors for apply().
     Workspace workspace() const;
@@ -45,7 +49,8 @@ private:
     {
         int n[3];
         std::vector<PressureCell> cell;
-        std::vector<float> diag;  ///< non-solid neighbours of each fluid cell
+        std::vector<float> weight[3];  ///< conductance of the face between a cell and its +axis neighbour
+        std::vector<float> diag;       ///< sum of a fluid cell's six conductances
         std::size_t index(int i, int j, int k) const { return (std::size_t(k) * n[1] + j) * n[0] + i; }
     };
     using Vectors = Workspace::Vectors;

@@ -5,6 +5,8 @@
 
 #include "PressureMultigrid.h"
 
+#include <openvdb/tools/Interpolation.h>
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -24,6 +26,7 @@ struct PressureSystem
 {
     std::vector<std::size_t> unknown;
     std::vector<int> slot;
+    std::vector<std::uint8_t> open;  ///< per cell, bit a: air passes the face to the +a neighbour
     std::vector<float> diag;
     PressureMultigrid multigrid;
 };
@@ -104,17 +107,42 @@ WindField::WindField(const openvdb::BBoxd& scene, const WindSettings& settings) 
     for (int axis = 0; axis < 3; ++axis) {
         const std::size_t n = std::size_t(mN[0] + (axis == 0)) * (mN[1] + (axis == 1)) * (mN[2] + (axis == 2));
         mFace[axis].assign(n, float(mWind[axis]));
+        mClosed[axis].assign(n, 0);
     }
     mPressure.assign(mCell.size(), 0.0f);
     cellsChanged();
 }
 
+void WindField::closeFacesOfSolidCells()
+{
+    forEachFace(mN, [&](int axis, int i, int j, int k) {
+        int lo[3] = {i, j, k};
+        lo[axis] -= 1;
+        const int ijk[3] = {i, j, k};
+        if ((ijk[axis] < mN[axis] && cell(i, j, k) == Cell::Solid) ||
+            (lo[axis] >= 0 && cell(lo[0], lo[1], lo[2]) == Cell::Solid)) {
+            mClosed[axis][faceIndex(axis, i, j, k)] = 1;
+        }
+    });
+}
+
 void WindField::cellsChanged()
 {
+    std::vector<std::int64_t> thin(std::size_t(mN[2]) + 1, 0);  // per slice k: a sum independent of threads
     for (int axis = 0; axis < 3; ++axis) mBuried[axis].assign(mFace[axis].size(), 0);
     forEachFace(mN, [&](int axis, int i, int j, int k) {
-        mBuried[axis][faceIndex(axis, i, j, k)] = insideSolid(axis, i, j, k);
+        const std::size_t f = faceIndex(axis, i, j, k);
+        mBuried[axis][f] = insideSolid(axis, i, j, k);
+        int lo[3] = {i, j, k};
+        lo[axis] -= 1;
+        const int ijk[3] = {i, j, k};
+        if (mClosed[axis][f] && lo[axis] >= 0 && ijk[axis] < mN[axis] && cell(i, j, k) != Cell::Solid &&
+            cell(lo[0], lo[1], lo[2]) != Cell::Solid) {
+            ++thin[std::size_t(k)];  // one slice is one task: no race
+        }
     });
+    mThinFaces = 0;
+    for (std::int64_t t : thin) mThinFaces += t;
     mSystem.reset();
 }
 
@@ -133,21 +161,38 @@ const _internal::PressureSystem& WindField::pressureSystem()
                     unknown.push_back(cellIndex(i, j, k));
                 }
     const std::ptrdiff_t stride[3] = {1, mN[0], std::ptrdiff_t(mN[0]) * mN[1]};
+    std::vector<std::uint8_t> open(mCell.size(), 0);
+    tbb::parallel_for(0, mN[2], [&](int k) {
+        for (int j = 0; j < mN[1]; ++j)
+            for (int i = 0; i < mN[0]; ++i) {
+                const int ijk[3] = {i, j, k};
+                std::uint8_t bits = 0;
+                for (int axis = 0; axis < 3; ++axis) {
+                    int hi[3] = {i, j, k};
+                    hi[axis] += 1;
+                    if (ijk[axis] + 1 < mN[axis] && !mClosed[axis][faceIndex(axis, hi[0], hi[1], hi[2])]) bits |= 1 << axis;
+                }
+                open[cellIndex(i, j, k)] = bits;
+            }
+    });
     std::vector<float> diag(unknown.size());
     tbb::parallel_for(std::size_t(0), unknown.size(), [&](std::size_t u) {
+        const std::size_t c = unknown[u];
         int count = 0;
-        for (int axis = 0; axis < 3; ++axis)
-            for (int s : {-1, 1})
-                count += mCell[std::size_t(std::ptrdiff_t(unknown[u]) + s * stride[axis])] != Cell::Solid;
-        diag[u] = float(std::max(count, 1));
+        for (int axis = 0; axis < 3; ++axis) {
+            count += (open[c] >> axis) & 1;
+            count += (open[std::size_t(std::ptrdiff_t(c) - stride[axis])] >> axis) & 1;
+        }
+        diag[u] = float(std::max(count, 1));  // a cell closed on all sides: decoupled, any diagonal
     });
     std::vector<_internal::PressureCell> kinds(mCell.size());
     for (std::size_t c = 0; c < mCell.size(); ++c) {
         kinds[c] = mCell[c] == Cell::Fluid ? _internal::PressureCell::Fluid
                  : mCell[c] == Cell::Solid ? _internal::PressureCell::Solid : _internal::PressureCell::Open;
     }
+    _internal::PressureMultigrid multigrid(mN, std::move(kinds), open);
     mSystem = std::make_shared<const _internal::PressureSystem>(_internal::PressureSystem{
-        std::move(unknown), std::move(slot), std::move(diag), _internal::PressureMultigrid(mN, std::move(kinds))});
+        std::move(unknown), std::move(slot), std::move(open), std::move(diag), std::move(multigrid)});
     return *mSystem;
 }
 
@@ -156,26 +201,66 @@ WindField::Cell WindField::cell(int i, int j, int k) const { return mCell[cellIn
 bool WindField::classify(const openvdb::FloatGrid& surface)
 {
     std::vector<Vec3d> centres;
-    std::vector<std::size_t> indices;
+    centres.reserve(mCell.size());
     for (int k = 0; k < mN[2]; ++k)
         for (int j = 0; j < mN[1]; ++j)
-            for (int i = 0; i < mN[0]; ++i) {
-                centres.push_back(mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH);
-                indices.push_back(cellIndex(i, j, k));
-            }
-    std::vector<float> phi(centres.size());
+            for (int i = 0; i < mN[0]; ++i) centres.push_back(mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH);
+    std::vector<float> phi(centres.size());  // in cellIndex() order
     sampleWorld(surface, centres.data(), centres.size(), phi.data());
-    bool changed = false;
-    for (std::size_t n = 0; n < indices.size(); ++n) {
-        const std::size_t c = indices[n];
+    std::vector<Cell> cells(mCell.size());
+    tbb::parallel_for(std::size_t(0), cells.size(), [&](std::size_t c) {
         const int i = int(c % mN[0]), j = int((c / mN[0]) % mN[1]), k = int(c / (std::size_t(mN[0]) * mN[1]));
         const bool edge = i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1;
-        const Cell next = phi[n] < 0.0f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
-        if (next != mCell[c]) {
-            changed = true;
-            mCell[c] = next;
-        }
+        cells[c] = phi[c] < 0.0f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
+    });
+
+    // A face between two open cells is closed when phi_D < 0 somewhere on the segment joining their
+    // centres. Along an axis the trilinear phi of a distance field changes by at most the distance
+    // moved (each of its partial derivatives is a mean of voxel differences, each at most one voxel),
+    // so a step of phi cannot jump over a solid: the march strides through empty space and only near
+    // a surface slows to half a voxel, which no wall two voxels thick slips through. The clamped band
+    // (|phi| = half width away from surfaces) understates the distance, which keeps the bound true.
+    constexpr double kSafety = 0.9;  // margin for a field that re-initialization has not yet made exact
+    const double minStep = 0.5 * surface.voxelSize()[0];
+    std::vector<std::uint8_t> closed[3];
+    for (int axis = 0; axis < 3; ++axis) {
+        closed[axis].assign(mFace[axis].size(), 0);
+        const int nz = mN[2] + (axis == 2);
+        tbb::parallel_for(tbb::blocked_range<int>(0, nz), [&](const tbb::blocked_range<int>& range) {
+            openvdb::FloatGrid::ConstAccessor acc = surface.getConstAccessor();
+            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
+                acc, surface.transform());
+            const int nx = mN[0] + (axis == 0), ny = mN[1] + (axis == 1);
+            for (int k = range.begin(); k != range.end(); ++k)
+                for (int j = 0; j < ny; ++j)
+                    for (int i = 0; i < nx; ++i) {
+                        const int ijk[3] = {i, j, k};
+                        if (ijk[axis] == 0 || ijk[axis] == mN[axis]) continue;  // outer faces: never free
+                        int lo[3] = {i, j, k};
+                        lo[axis] -= 1;
+                        const std::size_t a = cellIndex(lo[0], lo[1], lo[2]), b = cellIndex(i, j, k);
+                        if (cells[a] == Cell::Solid || cells[b] == Cell::Solid) continue;  // closed below
+                        if (cells[a] == Cell::Boundary && cells[b] == Cell::Boundary) continue;  // never free
+                        Vec3d x = centres[a];
+                        const double end = mH - kSafety * phi[b];
+                        for (double t = kSafety * phi[a]; t < end;) {
+                            x[axis] = centres[a][axis] + t;
+                            const double value = sampler.wsSample(x);
+                            if (value < 0.0) {
+                                closed[axis][faceIndex(axis, i, j, k)] = 1;
+                                break;
+                            }
+                            t += std::max(kSafety * value, minStep);
+                        }
+                    }
+        });
     }
+
+    bool changed = cells != mCell;
+    mCell.swap(cells);
+    for (int axis = 0; axis < 3; ++axis) mClosed[axis].swap(closed[axis]);
+    closeFacesOfSolidCells();
+    for (int axis = 0; axis < 3; ++axis) changed |= mClosed[axis] != closed[axis];
     if (changed) cellsChanged();
     return changed;
 }
@@ -184,23 +269,18 @@ bool WindField::faceIsFree(int axis, int i, int j, int k) const
 {
     const int ijk[3] = {i, j, k};
     if (ijk[axis] == 0 || ijk[axis] == mN[axis]) return false;  // on the domain's outer boundary
+    if (mClosed[axis][faceIndex(axis, i, j, k)]) return false;   // a solid cell or a thin solid
     int lo[3] = {i, j, k};
     lo[axis] -= 1;
-    const Cell a = cell(lo[0], lo[1], lo[2]), b = cell(i, j, k);
-    if (a == Cell::Solid || b == Cell::Solid) return false;
-    return !(a == Cell::Boundary && b == Cell::Boundary);
+    return !(cell(lo[0], lo[1], lo[2]) == Cell::Boundary && cell(i, j, k) == Cell::Boundary);
 }
 
 void WindField::resetFixedFaces()
 {
     forEachFace(mN, [&](int axis, int i, int j, int k) {
         if (faceIsFree(axis, i, j, k)) return;
-        int lo[3] = {i, j, k};
-        lo[axis] -= 1;
-        const int ijk[3] = {i, j, k};
-        const bool touchesSolid = (ijk[axis] < mN[axis] && cell(i, j, k) == Cell::Solid) ||
-                                  (lo[axis] >= 0 && cell(lo[0], lo[1], lo[2]) == Cell::Solid);
-        mFace[axis][faceIndex(axis, i, j, k)] = touchesSolid ? 0.0f : float(mWind[axis]);
+        const std::size_t f = faceIndex(axis, i, j, k);
+        mFace[axis][f] = mClosed[axis][f] ? 0.0f : float(mWind[axis]);
     });
 }
 
@@ -220,7 +300,8 @@ double WindField::component(int axis, const Vec3d& p) const
         t[a] = c - i0[a];
     }
     // Faces inside a solid (between two solid cells) carry nothing meaningful: leaving them out keeps
-    // the air sliding along a wall (free slip) instead of slowing to zero a cell away from it.
+    // the air sliding along a wall (free slip) instead of slowing to zero a cell away from it. A face a
+    // thin solid closes stays in: its zero is the wall's own no-through-flow.
     const std::vector<float>& f = mFace[axis];
     const std::vector<std::uint8_t>& buried = mBuried[axis];
     double sum = 0.0, weights = 0.0;
@@ -279,6 +360,7 @@ int WindField::project(Accuracy accuracy)
     const std::vector<std::size_t>& unknown = system.unknown;
     const std::vector<int>& slot = system.slot;
     const std::vector<float>& diag = system.diag;
+    const std::vector<std::uint8_t>& open = system.open;
     const std::size_t n = unknown.size();
     if (n == 0) return 0;
     const std::ptrdiff_t stride[3] = {1, mN[0], std::ptrdiff_t(mN[0]) * mN[1]};
@@ -295,7 +377,9 @@ int WindField::project(Accuracy accuracy)
             double s = diag[u] * v[u];
             for (int axis = 0; axis < 3; ++axis)
                 for (int d : {-1, 1}) {
-                    const int nb = slot[std::size_t(std::ptrdiff_t(c) + d * stride[axis])];
+                    const std::size_t other = std::size_t(std::ptrdiff_t(c) + d * stride[axis]);
+                    if (!((open[d < 0 ? other : c] >> axis) & 1)) continue;  // closed: no coupling
+                    const int nb = slot[other];
                     if (nb >= 0) s -= v[std::size_t(nb)];
                 }
             out[u] = s;
@@ -398,6 +482,7 @@ WindSolveStats WindField::solve()
     mSolved = true;
     stats.maxDivergence = maxDivergence();
     stats.solidCells = std::count(mCell.begin(), mCell.end(), Cell::Solid);
+    stats.thinFaces = mThinFaces;
     stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return stats;
 }
@@ -424,6 +509,12 @@ openvdb::GridPtrVec WindField::exportState() const
     dense(kStateNames[3], mN[0], mN[1], mN[2], [&](int i, int j, int k) { return mPressure[cellIndex(i, j, k)]; });
     dense(kStateNames[4], mN[0], mN[1], mN[2],
           [&](int i, int j, int k) { return cell(i, j, k) == Cell::Solid ? 1.0f : 0.0f; });
+    // Bit a: the cell's -a face is closed (the outer +a faces follow from the cells).
+    dense(kStateNames[5], mN[0], mN[1], mN[2], [&](int i, int j, int k) {
+        int bits = 0;
+        for (int axis = 0; axis < 3; ++axis) bits |= int(mClosed[axis][faceIndex(axis, i, j, k)]) << axis;
+        return float(bits);
+    });
     return grids;
 }
 
@@ -456,6 +547,18 @@ void WindField::importState(const openvdb::GridPtrVec& grids)
         const bool edge = i == 0 || j == 0 || k == 0 || i == mN[0] - 1 || j == mN[1] - 1 || k == mN[2] - 1;
         mCell[cellIndex(i, j, k)] = v > 0.5f ? Cell::Solid : (edge ? Cell::Boundary : Cell::Fluid);
     });
+    for (int axis = 0; axis < 3; ++axis) std::fill(mClosed[axis].begin(), mClosed[axis].end(), 0);
+    // A state saved before faces were classified has no closed faces: its thin solids come back at the
+    // next classify(), which then reports the change and re-solves.
+    const bool hasClosed = std::any_of(grids.begin(), grids.end(),
+                                       [](const openvdb::GridBase::Ptr& g) { return g && g->getName() == kStateNames[5]; });
+    if (hasClosed) {
+        load(kStateNames[5], mN[0], mN[1], mN[2], [&](int i, int j, int k, float v) {
+            const int bits = int(std::lround(v));
+            for (int axis = 0; axis < 3; ++axis) mClosed[axis][faceIndex(axis, i, j, k)] = (bits >> axis) & 1;
+        });
+    }
+    closeFacesOfSolidCells();
     cellsChanged();
     mSolved = true;
 }

@@ -1,6 +1,7 @@
 // Wind (paper section 4): a Stable-Fluids velocity field (Stam 1999) on a staggered grid over a domain
-// that contains the scene, with solid cells where phi_D < 0, solved to a steady state and re-solved,
-// warm-started, when snow changes which cells are solid.
+// that contains the scene, with solid cells where phi_D < 0 and closed faces wherever a solid lies between
+// two cell centres (so a wall or ground thinner than a cell still stops the air), solved to a steady
+// state and re-solved, warm-started, when snow changes which cells are solid or which faces are closed.
 #pragma once
 
 #include <openvdb/openvdb.h>
@@ -36,6 +37,7 @@ struct WindSolveStats
     bool converged = false;
     double seconds = 0.0;
     std::int64_t solidCells = 0;
+    std::int64_t thinFaces = 0;  ///< closed faces between two non-solid cells: solids thinner than a cell
 };
 
 /// The velocity field. Cells on the domain's boundary carry the global wind; outside the domain the
@@ -46,7 +48,10 @@ public:
     /// A domain around @a sceneBounds (world, metres) padded as @a settings say.
     WindField(const openvdb::BBoxd& sceneBounds, const WindSettings& settings);
 
-    /// Mark cells whose centre is inside @a surface (phi_D < 0) as solid; returns whether any changed.
+    /// Mark cells whose centre is inside @a surface (phi_D < 0) as solid, and close every face whose
+    /// segment between the two cell centres passes through it (sampled at half a voxel or less), so a
+    /// solid thinner than a wind cell blocks the air as a thick one does; returns whether any changed.
+    /// The level set's transform must be axis-aligned (scan conversion's is).
     bool classify(const openvdb::FloatGrid& surface);
 
     /// Iterate semi-Lagrangian advection and pressure projection from the current field (a warm start
@@ -65,6 +70,8 @@ public:
     /// Velocity component @a axis on face (i, j, k) (face i lies between cells i-1 and i on that axis).
     float face(int axis, int i, int j, int k) const { return mFace[axis][faceIndex(axis, i, j, k)]; }
     bool isSolid(int i, int j, int k) const { return mCell[cellIndex(i, j, k)] == Cell::Solid; }
+    /// No air passes face (axis, i, j, k): a solid cell on either side, or a solid between the centres.
+    bool isClosed(int axis, int i, int j, int k) const { return mClosed[axis][faceIndex(axis, i, j, k)] != 0; }
     /// Max |div u| h / speed over the free fluid cells.
     double maxDivergence() const;
 
@@ -78,7 +85,8 @@ public:
 
 private:
     enum class Cell : std::uint8_t { Fluid, Boundary, Solid };
-    static constexpr const char* kStateNames[5] = {"wind_x", "wind_y", "wind_z", "wind_p", "wind_solid"};
+    static constexpr const char* kStateNames[6] = {"wind_x", "wind_y", "wind_z", "wind_p", "wind_solid",
+                                                   "wind_closed"};
 
     std::size_t cellIndex(int i, int j, int k) const { return (std::size_t(k) * mN[1] + j) * mN[0] + i; }
     std::size_t faceIndex(int axis, int i, int j, int k) const
@@ -89,8 +97,11 @@ private:
     Cell cell(int i, int j, int k) const;
     bool faceIsFree(int axis, int i, int j, int k) const;
     bool insideSolid(int axis, int i, int j, int k) const;
-    /// The cells were (re-)classified: refresh what derives from them. insideSolid() is cached per face
-    /// (the advection samples 32 faces per face and per step); the pressure system is rebuilt on use.
+    /// Close the faces of solid cells (the outer ones too), on top of what @a mClosed already holds.
+    void closeFacesOfSolidCells();
+    /// The cells or closed faces were (re-)classified: refresh what derives from them. insideSolid() is
+    /// cached per face (the advection samples 32 faces per face and per step); the pressure system is
+    /// rebuilt on use.
     void cellsChanged();
     /// The pressure unknowns and their multigrid hierarchy for the current cells.
     const _internal::PressureSystem& pressureSystem();
@@ -112,7 +123,9 @@ private:
     int mN[3] = {1, 1, 1};
     std::vector<Cell> mCell;
     std::vector<float> mFace[3];
+    std::vector<std::uint8_t> mClosed[3];  ///< per face: isClosed()
     std::vector<std::uint8_t> mBuried[3];  ///< per face: insideSolid(), see cellsChanged()
+    std::int64_t mThinFaces = 0;           ///< closed faces with no solid cell on either side
     /// Derived from the cells alone, so copies of this field share it (read-only); null: to rebuild.
     std::shared_ptr<const _internal::PressureSystem> mSystem;
     std::vector<float> mPressure;

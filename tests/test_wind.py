@@ -59,6 +59,61 @@ def test_flow_stagnates_windward_and_speeds_up_over_the_top(building_wind):
     assert upstream[0] == pytest.approx(1.0, abs=0.2)
 
 
+# ---- solids thinner than a wind cell ------------------------------------------------------------------
+
+THIN_DX = 0.02  # level-set voxel; the wind cells below are 0.153 m, so a 2-voxel solid is 1/4 of a cell
+
+
+def test_a_wall_thinner_than_a_wind_cell_shelters_its_lee():
+    # A wall 2 voxels (0.04 m) thick across the wind, on a thick ground. No wind-cell centre lies inside
+    # it, so classifying cells by their centre alone (before faces were closed) left the wind uniform:
+    # 1.00 m/s in the lee, 1.03 upwind, 1.00 beside (measured at b8a015f).
+    meshes = [slab((-2, -2, -0.5), (2, 2, 0), "ground"), slab((0, -1, 0), (2 * THIN_DX, 1, 1.0), "wall")]
+    solid = snowbuild.scan_convert(meshes, THIN_DX, half_width=3)
+    field = snowbuild.WindField(solid, settings(wind_speed=1.0, wind_resolution=40))
+    h, origin = field.cell_size, field.origin
+    centres = origin[0] + (np.arange(field.dims[0]) + 0.5) * h
+    assert h > 3 * 2 * THIN_DX and not np.any((centres >= 0) & (centres <= 2 * THIN_DX))
+    stats = field.solve()
+    assert stats["thin_faces"] > 0 and field.solid_face_flux() == 0.0
+    speed = lambda p: float(np.linalg.norm(field.velocity([p])[0]))  # noqa: E731
+    lee, upwind, side = speed((0.3, 0.0, 0.4)), speed((-1.5, 0.0, 0.4)), speed((0.3, 1.7, 0.4))
+    print(f"thin wall (cell {h:.3f} m): {stats['thin_faces']} faces closed; speed at z = 0.4 m: lee (0.3 m "
+          f"downwind) {lee:.2f}, upwind {upwind:.2f}, beside the wall's end {side:.2f} m/s")
+    # Measured: lee 0.44 (a recirculating eddy), upwind 0.82, beside 1.15.
+    assert lee < 0.6 * upwind and lee < 0.5 * side
+
+
+def test_a_ground_thinner_than_a_wind_cell_lets_no_air_through():
+    # A 3 x 3 m plane 2 voxels thick with a block on it, over empty air (a thick marker far below fixes
+    # the domain, so the plane can be put on a level of horizontal wind faces: their values are the
+    # flow through it). The wind dives in front of the block; with cells classified by their centre
+    # alone it dived through the plane: max |w| 0.49 m/s at the plane and 0.23 one cell below it, against
+    # 0.20 one cell above (measured at b8a015f).
+    marker, dz = slab((-2, -2, -1.0), (2, 2, -0.6), "marker"), THIN_DX
+    def field_with_plane(z):
+        meshes = [marker, slab((-0.3, -0.3, z + dz), (0.3, 0.3, 0.6), "block"),
+                  slab((-1.5, -1.5, z - dz), (1.5, 1.5, z + dz), "plane")]
+        return snowbuild.WindField(snowbuild.scan_convert(meshes, THIN_DX, half_width=3),
+                                   settings(wind_speed=1.0, wind_resolution=40))
+    first = field_with_plane(0.0)
+    h, origin = first.cell_size, first.origin
+    levels = origin[2] + np.arange(first.dims[2] + 1) * h
+    z = float(levels[np.argmin(np.abs(levels))])  # the face level nearest z = 0
+    field = field_with_plane(z)
+    assert field.origin == origin and field.cell_size == h  # the plane's height does not move the domain
+    assert h / 2 > dz  # the nearest cell centres, z -+ h/2, lie outside the plane [z - dz, z + dz]
+    stats = field.solve()
+    g = np.stack(np.meshgrid(np.arange(-1.2, 1.21, 0.05), np.arange(-1.2, 1.21, 0.05), [z]), -1).reshape(-1, 3)
+    g = g[(np.abs(g[:, 0]) > 0.35) | (np.abs(g[:, 1]) > 0.35)]  # off the block
+    through, above, below = (float(np.abs(field.velocity(g + [0, 0, d])[:, 2]).max()) for d in (0.0, h, -h))
+    print(f"thin ground (cell {h:.3f} m): {stats['thin_faces']} faces closed; max |w| through the plane "
+          f"{through:.2g}, one cell above {above:.3f}, one cell below {below:.3f} m/s")
+    # Measured: through 2e-10, above 0.116, below 0.013.
+    assert through < 1e-6
+    assert below < 0.25 * above
+
+
 def test_uniform_wind_stays_uniform_without_obstacles():
     ground = slab((-3, -3, -0.4), (3, 3, -0.3), "far_below")  # a scene the domain is built around
     solid = snowbuild.scan_convert([ground], 0.1, half_width=4)

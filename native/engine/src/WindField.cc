@@ -220,8 +220,17 @@ bool WindField::classify(const openvdb::FloatGrid& surface)
     // so a step of phi cannot jump over a solid: the march strides through empty space and only near
     // a surface slows to half a voxel, which no wall two voxels thick slips through. The clamped band
     // (|phi| = half width away from surfaces) understates the distance, which keeps the bound true.
+    // Where the segment runs through a tile (no leaf: every voxel the half width, or minus it), the
+    // march jumps to the tile's far end at once: a voxel next to a tile of +w holds at least w minus a
+    // voxel diagonal, so no negative value is interpolated within it (for half widths of 2 and more).
     constexpr double kSafety = 0.9;  // margin for a field that re-initialization has not yet made exact
-    const double minStep = 0.5 * surface.voxelSize()[0];
+    const double voxel = surface.voxelSize()[0];
+    const double minStep = 0.5 * voxel;
+    using Tree = openvdb::FloatTree;
+    constexpr int kLeafDepth = int(Tree::DEPTH) - 1;
+    const int tileDim[kLeafDepth] = {int(Tree::RootNodeType::ChildNodeType::DIM),
+                                     int(Tree::RootNodeType::ChildNodeType::ChildNodeType::DIM),
+                                     int(Tree::LeafNodeType::DIM)};
     std::vector<std::uint8_t> closed[3];
     for (int axis = 0; axis < 3; ++axis) {
         closed[axis].assign(mFace[axis].size(), 0);
@@ -245,6 +254,22 @@ bool WindField::classify(const openvdb::FloatGrid& surface)
                         const double end = mH - kSafety * phi[b];
                         for (double t = kSafety * phi[a]; t < end;) {
                             x[axis] = centres[a][axis] + t;
+                            const Vec3d index = surface.transform().worldToIndex(x);
+                            const openvdb::Coord ijk = openvdb::Coord::floor(index);
+                            const int depth = acc.getValueDepth(ijk);
+                            if (depth < kLeafDepth) {  // in a tile (or the root's background: -1)
+                                if (acc.getValue(ijk) < 0.0f) {
+                                    closed[axis][faceIndex(axis, i, j, k)] = 1;
+                                    break;
+                                }
+                                const int dim = tileDim[std::max(depth, 0)];
+                                const int far = (ijk[axis] & ~(dim - 1)) + dim - 1;  // last voxel in the tile
+                                const double jump = (far - index[axis]) * voxel;
+                                if (jump > minStep) {
+                                    t += jump;
+                                    continue;
+                                }
+                            }
                             const double value = sampler.wsSample(x);
                             if (value < 0.0) {
                                 closed[axis][faceIndex(axis, i, j, k)] = 1;

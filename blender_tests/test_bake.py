@@ -121,7 +121,8 @@ def test_snow_grows_frame_to_frame():
         volumes.append(_engine_grid(frame, "surface").volume() - _engine_grid(frame, "solid").volume())
     print(f"     vertices {counts}, top z {np.round(tops, 3).tolist()}, snow volume m3 {np.round(volumes, 4).tolist()}")
     check(all(b > a for a, b in zip(volumes, volumes[1:])), f"snow volume does not grow: {volumes}")
-    check(all(b >= a for a, b in zip(tops, tops[1:])), f"snow top sinks: {tops}")
+    # Re-initializing near the peak may move it by a thousandth of a voxel either way.
+    check(all(b >= a - 0.01 * DX for a, b in zip(tops, tops[1:])), f"snow top sinks: {tops}")
     check(counts[-1] > counts[0], f"vertex count {counts}")
 
 

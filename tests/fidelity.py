@@ -4,7 +4,9 @@ accounting, measured as plain dicts (no asserts; tests/test_fidelity.py holds th
 Every scene takes a deposit rule name: "<default>" leaves BuildupSettings().deposit_domain as it is,
 any other name is set as deposit_domain. Run as a script for a markdown table:
 
-    PYTHONPATH=/work/main/build/python:/work/main/tests /usr/bin/python3 tests/fidelity.py [--rule NAME] [--quick]
+    PYTHONPATH=build/python:tests /usr/bin/python3 tests/fidelity.py [--rule NAME] [--quick] [--pictures DIR]
+
+scripts/bench.sh runs it with pictures for the default rule and the paper's (out/bench/fidelity/).
 """
 
 from __future__ import annotations
@@ -18,6 +20,25 @@ import snowbuild
 
 DEFAULT = "<default>"
 RULES = [DEFAULT, "package_sphere"]
+PICTURES = None  # a folder: each scene also writes a depth picture there (main's --pictures)
+
+
+def picture(sim, name, rule, xs, ys, upward=False):
+    """A depth PNG of the scene: seen from above, or (upward) measured up from the ground, which a roof
+    does not hide. Written only when PICTURES is set."""
+    if PICTURES is None:
+        return
+    import os
+    from snowbuild.analysis import snow_depth_map
+    from snowbuild.images import write_depth_png
+    os.makedirs(PICTURES, exist_ok=True)
+    if upward:
+        depth = depth_up(sim, xs, ys).reshape(len(ys), len(xs))
+    else:
+        lo, hi = sim.surface.bounds()
+        depth = snow_depth_map(sim.surface, sim.solid, xs, ys, (lo[2] - 0.1, hi[2] + 0.1), sim.surface.voxel_size / 4)
+    slug = name.replace(" ", "_").replace("=", "").replace("deg", "").replace(".", "p")
+    write_depth_png(os.path.join(PICTURES, f"{slug}-{resolve_rule(rule)}.png"), np.clip(depth, 0, None), scale=2)
 
 
 # ---- meshes and runs -------------------------------------------------------------------------------
@@ -80,9 +101,10 @@ def run_frames(sim, frames):
     start = snow_volume(sim)
     stats = [sim.run_frame() for _ in range(frames)]
     grown = snow_volume(sim) - start
-    summed = {k: sum(s[k] for s in stats) for k in ("emitted", "deposits", "lost", "remainders", "blocked",
-                                                    "crossings", "volume_emitted", "volume_added",
-                                                    "volume_lost", "volume_discarded")}
+    # .get: an older build (a baseline for before/after pictures) lacks blocked and crossings.
+    summed = {k: sum(s.get(k, 0) for s in stats) for k in ("emitted", "deposits", "lost", "remainders",
+                                                           "blocked", "crossings", "volume_emitted",
+                                                           "volume_added", "volume_lost", "volume_discarded")}
     added = summed["volume_added"]
     # Relative to what was added, floored at 5% of what was emitted: on a plate too steep to hold snow
     # almost nothing is added, and a ratio of two near-zero numbers says nothing about the accounting.
@@ -170,6 +192,8 @@ def tunnel(wall_thickness, rule, frames=6, voxel=0.025):
     open_xs = np.r_[-open_xs, open_xs]
     open_ground = depth_up(sim, open_xs, np.linspace(-1.0, 1.0, 21))
     expected = 0.025 * frames
+    grid = np.arange(-g["ground_x"] + 0.01, g["ground_x"], 0.02)
+    picture(sim, f"tunnel t={t:g}", rule, grid, grid, upward=True)
     return dict(scene=f"tunnel t={t:g}", rule=resolve_rule(rule), wall_thickness=t, frames=frames,
                 depth_inside=float(inside.mean()), depth_inside_max=float(inside.max()),
                 depth_open=float(open_ground.mean()), expected_open=expected,
@@ -192,6 +216,8 @@ def slab_on_legs(rule, frames=6):
     along = np.linspace(-0.3, 0.3, 7)
     open_ground = np.concatenate([depth_up(sim, band, along), depth_up(sim, -band, along),
                                   depth_up(sim, along, band), depth_up(sim, along, -band)], axis=None)
+    grid = np.arange(-1.39, 1.4, 0.02)
+    picture(sim, "slab on legs", rule, grid, grid, upward=True)
     return dict(scene="slab on legs", rule=resolve_rule(rule), frames=frames,
                 depth_inside=float(under.mean()), depth_inside_max=float(under.max()),
                 depth_open=float(open_ground.mean()), expected_open=0.02 * frames,
@@ -249,6 +275,8 @@ def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03):
     # The emitter covers the objects' footprint box, which also holds the end face's projection.
     footprint = p["width"] * (p["length"] * cos + p["thickness"] * np.sin(np.radians(slope_deg)))
     limit = 90.0 - snowbuild.angle_of_repose(temperature)
+    picture(sim, f"plate {slope_deg:g} deg {temperature:g} C", rule, np.arange(-0.5, 0.5, 0.005),
+            np.arange(-0.7, 0.7, 0.005))
     return dict(scene=f"plate {slope_deg:g} deg {temperature:g} C", rule=resolve_rule(rule),
                 slope=slope_deg, temperature=temperature, limit=limit, frames=frames, voxel=voxel,
                 kept=snow_volume(sim) / falling, kept_top=_top_face_snow(sim, slope_deg) / falling,
@@ -273,6 +301,7 @@ def flat_ground(rule, frames=6):
     xs = np.linspace(-0.6, 0.6, 25)
     depth = depth_up(sim, xs, xs)
     expected = 0.03 * frames
+    picture(sim, "flat ground", rule, np.arange(-1.35, 1.36, 0.01), np.arange(-1.35, 1.36, 0.01))
     return dict(scene="flat ground", rule=resolve_rule(rule), frames=frames, depth=float(depth.mean()),
                 depth_cov=float(depth.std() / depth.mean()), expected=expected,
                 ratio=float(depth.mean() / expected), **acc)
@@ -292,6 +321,7 @@ def sphere_cap(temperature, rule, frames=8):
     thin = np.nonzero(depths > 0.1 * dx)[0]
     full = np.nonzero(depths >= dx)[0]
     below = np.nonzero(depths < dx)[0]
+    picture(sim, f"sphere {temperature:g} C", rule, np.arange(-1.2, 1.21, 0.01), np.arange(-1.2, 1.21, 0.01))
     return dict(scene=f"sphere {temperature:g} C", rule=resolve_rule(rule), temperature=temperature,
                 limit=limit, frames=frames,
                 edge=float(polar[thin.max()]) if len(thin) else float("nan"),  # last > 0.1 voxel
@@ -344,7 +374,10 @@ def main(argv=None):
     parser.add_argument("--rule", action="append", help="deposit rule (repeatable); default: "
                         "<default>, package_sphere, fit_volume")
     parser.add_argument("--quick", action="store_true", help="fewer frames and scenes")
+    parser.add_argument("--pictures", metavar="DIR", help="also write a depth picture of each scene there")
     args = parser.parse_args(argv)
+    global PICTURES
+    PICTURES = args.pictures
     rules, seen = [], set()
     for rule in args.rule or [DEFAULT, "package_sphere", "fit_volume"]:
         name = resolve_rule(rule)

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 import snowbuild
+from conftest import box, uv_sphere  # the test tier's procedural meshes
 
 DEFAULT = "<default>"
 RULES = [DEFAULT, "package_sphere"]
@@ -43,38 +44,9 @@ def picture(sim, name, rule, xs, ys, upward=False):
 
 # ---- meshes and runs -------------------------------------------------------------------------------
 
-def box(lo=(0.0, 0.0, 0.0), hi=(1.0, 1.0, 1.0)):
-    """Axis-aligned box as (vertices, quads), outward winding (a copy of conftest.box)."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    verts = np.array([[hi[0] if i & 1 else lo[0], hi[1] if i & 2 else lo[1], hi[2] if i & 4 else lo[2]]
-                      for i in range(8)])
-    quads = np.array([[0, 2, 3, 1], [0, 1, 5, 4], [0, 4, 6, 2], [1, 3, 7, 5], [2, 6, 7, 3], [4, 5, 7, 6]])
-    return verts, quads
-
-
 def box_mesh(name, lo, hi):
     v, q = box(lo, hi)
     return snowbuild.Mesh(name, v, quads=q)
-
-
-def uv_sphere(radius=1.0, rings=64, segments=128):
-    """Closed UV sphere at the origin as (vertices, triangles, quads) (a copy of conftest.uv_sphere)."""
-    theta = np.pi * np.arange(1, rings) / rings
-    phi = 2 * np.pi * np.arange(segments) / segments
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    ring_pts = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
-    verts = np.vstack([[0, 0, 1], ring_pts, [0, 0, -1]]) * radius
-    south = len(verts) - 1
-
-    def ring(r, s):
-        return 1 + (r - 1) * segments + s % segments
-
-    s = np.arange(segments)
-    tris = np.vstack([np.stack([np.zeros_like(s), ring(1, s), ring(1, s + 1)], -1),
-                      np.stack([np.full_like(s, south), ring(rings - 1, s + 1), ring(rings - 1, s)], -1)])
-    r, s = np.meshgrid(np.arange(1, rings - 1), s, indexing="ij")
-    quads = np.stack([ring(r, s), ring(r + 1, s), ring(r + 1, s + 1), ring(r, s + 1)], -1).reshape(-1, 4)
-    return verts, tris, quads
 
 
 def resolve_rule(rule):

@@ -3,7 +3,6 @@
 #include "snow/AngleOfRepose.h"
 #include "snow/ShapeFunction.h"
 
-
 #include <algorithm>
 #include <cmath>
 #include <optional>
@@ -191,7 +190,7 @@ bool chooseDepositSite(const Package& p, const Vec3d& x, const Vec3d& n, const V
     }
     // A smaller domain where the full one finds no room (next to a sharp edge, where the boundary
     // circle never gets inside, or in a pit): a small deposit plus a remainder beats sliding off.
-    // FitVolume shrinks at once, the paper's rule only for a package that keeps failing.
+    // Hold and FitVolume shrink at once, the paper's rule only for a package that keeps failing.
     const double r = p.radius();
     const bool hold = c.settings->depositDomain == DepositDomain::Hold;
     const bool shrink = c.settings->depositDomain != DepositDomain::PackageSphere || failedTests >= kShrinkAfterFailures;
@@ -265,9 +264,9 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
             continue;
         }
         // The paper judges stability at the surface point. The default rule also judges it, and
-        // orients the deposit, at the deposit's own scale (the mean normal over its domain), so a bump
-        // of earlier snow does not tilt a deposit on level ground, and a steep face next to a level
-        // edge holds nothing.
+        // orients the deposit, at the deposit's own scale (the plane through the surface round its
+        // domain, SurfaceProbe::meanNormal), so a bump of earlier snow does not tilt a deposit on level
+        // ground, and a small ledge on a steep face holds nothing.
         const bool hold = c.settings->depositDomain == DepositDomain::Hold;
         const Vec3d axis = hold ? probe.meanNormal(x, n, kHoldDomain * r) : n;
         const double theta = hold ? std::min(surfaceAngle(axis.z()), surfaceAngle(n.z())) : surfaceAngle(n.z());

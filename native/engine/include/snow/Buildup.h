@@ -15,17 +15,17 @@ namespace snow {
 /// How a stable site turns a package into snow: the size of the region one deposit may raise, and
 /// where what it cannot hold goes.
 enum class DepositDomain {
-    /// The default, a documented departure from the paper: the deposit rests on the surface where the
-    /// package landed (no inward move), is bounded below by the surface it rests on (so it never hangs
-    /// over an edge), and its height and then its domain (2 to 3 r) are fitted by measurement until it
-    /// holds the whole package. Only where even 3 r cannot hold it (within ~10 degrees of the limit
-    /// slope, at edges, on ridges) is a remainder passed on, and it goes downhill (or off the edge),
-    /// never in a random direction on level ground. The paper's rule sheds most of a level plate's snow.
+    /// The default, a documented departure from the paper (README, "Deposit rule"): a stable site holds
+    /// the whole package where it landed. The paper's stable shape, oriented and judged stable at its
+    /// own scale, its rim inside phi_D (resting on a curved surface whose sagitta is under half a
+    /// voxel), in a domain of 2 r or, where that cannot hold the package, up to 4 r, its height fitted
+    /// by measurement to the package; next to an edge the site first moves away from the drop. Only what
+    /// the widest stable shape cannot hold passes on, downhill or towards an edge, never in a random
+    /// direction. Level / 35-degree plates keep 75 / 74% of their snow against the paper's 53 / 42%.
     Hold,
-    /// The paper's rule: the package's own sphere. A stable shape there holds at most ~22% of the
-    /// package (V_s <= 0.91 r^3 of 4.19 r^3), so each package becomes a chain of ~10-30 deposits whose
-    /// remainders hop ~10 r in all, in a random direction on level ground: a level 0.8 x 1.2 m plate
-    /// keeps about half of its snow.
+    /// The paper's literal rule: the package's own sphere. A stable shape there holds at most ~22% of
+    /// the package (V_s <= 0.91 r^3 of 4.19 r^3), so each package becomes a chain of ~10-30 deposits
+    /// whose remainders hop ~10 r in all, in a random direction on level ground.
     PackageSphere,
     /// The paper's inward move with a sphere grown until one stable shape holds the package (1.66 r on
     /// level ground), at most 2.5 r; remainders go to the lowest boundary point as in the paper.

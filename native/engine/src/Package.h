@@ -36,9 +36,9 @@ inline std::uint64_t mixSeed(std::uint64_t a, std::uint64_t b)
 enum class PackageKind { Wind, Slide };
 
 /// DepositDomain::Hold: a deposit's domain starts at kHoldDomain package radii (a mound 1.15 r high on
-/// level ground) and grows up to kHoldMaxDomain to hold the whole package: on a fresh plane that holds
-/// it on any slope 4 degrees or more inside the limit (3 r would need 10: plates 10 degrees inside the
-/// limit kept 76-90% with 3 r, 87-94% with 4 r).
+/// level ground) and grows up to kHoldMaxDomain to hold the whole package: on a fresh plane 4 r holds it
+/// on any slope 4 degrees or more inside the limit, 3 r only 10 degrees or more (V_s = pi h R^2 C_alpha
+/// with h = R tan(theta - theta_AOR)).
 constexpr double kHoldDomain = 2.0;
 constexpr double kHoldMaxDomain = 4.0;
 /// DepositDomain::Hold: a deposit whose centre would move in by at most this (voxels) rests on the
@@ -47,6 +47,7 @@ constexpr double kHoldMaxDomain = 4.0;
 /// surface at -8 C: never resting 68 / 50 deg, 0.000; resting below 0.5 voxel 74 / 58 deg, 0.040; below
 /// 1 voxel 79 / 62 deg, 0.127 (the rim of a deposit on a curved surface leaves a step that high).
 constexpr double kHoldRest = 0.5;
+/// DepositDomain::Hold: how far (voxels) a resting deposit's floor reaches below its rim's lowest point.
 constexpr double kHoldFloor = 0.25;
 
 /// A sphere of snow of a given volume; its radius follows from the volume.

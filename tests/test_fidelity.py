@@ -109,11 +109,13 @@ def test_plate_holds_snow_below_and_sheds_it_above_the_limit(plate_run):
     # Below the limit: the share of the snow that fell (on the plate and on its snow) that stays. Above
     # it: the snow on the face, away from the ridge cap its level 4 cm high end face rightly holds (the
     # plain V/fall ratio counts that cap against a projected face of only 1.2 m x cos(slope)).
-    # Below the limit the issue asks 85%; measured 57-75% (the paper's rule 10-53%). The loss is at the
-    # plate's edges: packages landing on the snow's rounded rim are nudged off its underside, and the
-    # layer's edge must taper at the limit slope. Held here below what is measured, so it cannot slip back.
+    # Below the limit the issue asks 85%. Measured (-5 C / -15 C): level 97.8% / 88.3%, 20 deg 95.9% /
+    # 80.8%, 35 deg 90.5% / 70.5%, 10 deg inside the limit 61.9% / 56.6% (the paper's rule 10-53%). On
+    # steep plates the loss is still at the edges: the layer's edge must taper at the limit slope and
+    # remainders there go downhill, over it. Held in steps below what is measured, so none can slip back.
+    floor = 0.85 if r["slope"] == 0.0 else 0.65 if r["slope"] <= r["limit"] - 20.0 else 0.50
     if r["slope"] <= r["limit"] - 10.0 + 1e-9:
-        assert r["kept_emitted"] >= 0.50
+        assert r["kept_emitted"] >= floor
     elif r["slope"] >= r["limit"] + 5.0 - 1e-9:
         assert r["kept_face"] <= 0.02
 

@@ -240,19 +240,38 @@ DepositShape holdDeposit(const FrameRun& run, const Package& p, DepositSite& sit
     return shapeFor(fits, stableHeight(fits.radius));
 }
 
-/// Where DepositDomain::Hold sends a remainder from @a site: down the tangent plane where it slopes
+/// Where DepositDomain::Hold sends a remainder from @a site: away from an edge of the object beneath,
+/// else downhill.
+///
+/// What a stable site cannot hold is, almost always, snow landed next to an edge: where the snow on a
+/// plate rounds off into a shoulder there is no room for a deposit's rim, and the paper's "lowest
+/// point" sends the rest over the edge. Of the packages a level 0.8 x 1.2 m plate lost (r = 3 cm, 6
+/// frames), 98% were such remainders, and it kept 75% of its snow (68% at -15 C). So next to an edge of
+/// the object (objectEdgeDirection) the rest goes inwards, away from it, where the object a domain
+/// radius in is no steeper than kHoldInwardSlope and kHoldInwardMargin inside the limit: the plate
+/// then keeps 98% (88%), a 35 degree one 90% instead of 71%. On a steeper object inwards is uphill on
+/// a face with no more room: remainders climbed it dozens of times each, a 64.6 degree plate kept no
+/// more and the Figure 9 cap's 1-voxel layer ended 5 degrees shorter. Elsewhere: down the tangent plane where it slopes
 /// (by more than a quarter voxel across the domain), else towards the lowest part of the surface round
-/// the domain's rim (an edge's drop, a hollow); on ground level all round nowhere (zero): it deposits
-/// again where it is. Never in a random direction. (Tried and measured on a level plate at -15 C: going
-/// downhill only within 15 degrees of the limit kept no more snow, 71% against 69%, and roughened the
-/// layer; towards the lowest rim point everywhere, a depth CoV of 0.30 against 0.18.)
+/// the domain's rim (a hollow), on ground level all round nowhere (zero): it deposits again where it
+/// is. Never in a random direction.
 openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, SurfaceProbe& probe, Random& random)
 {
     const Vec3d& n = site.normal;
+    const double R = site.radius, dx = run.context.voxelSize;
     Vec3d down = Vec3d(0, 0, -1) + n * n.z();
     const double tilt = down.length();
-    if (site.radius * tilt > 0.25 * run.context.voxelSize) return down / tilt;
-    return dropDirection(site.surfacePoint, n, site.radius, run.context.voxelSize, probe, random);
+    const bool tilted = R * tilt > 0.25 * dx;
+    SurfaceProbe solid(*run.context.solid);
+    const Vec3d edge = objectEdgeDirection(site.surfacePoint, R, dx, solid, random);
+    if (edge.lengthSqr() > 0.0) {
+        const Vec3d inwards = site.surfacePoint - edge * R;
+        const double slope = supportBelow(inwards, 8.0 * R, dx, solid).slope;
+        const double steepest = std::min(kHoldInwardSlope, 90.0 - run.context.angleOfRepose - kHoldInwardMargin);
+        if (slope <= steepest) return -edge;  // false for NaN
+    }
+    if (tilted) return down / tilt;
+    return dropDirection(site.surfacePoint, n, R, dx, probe, random);
 }
 
 /// The raise of phi_D for package @a p at the stable site its trace found (the site FitVolume settles

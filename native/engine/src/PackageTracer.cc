@@ -108,6 +108,38 @@ Vec3d dropDirection(const Vec3d& x, const Vec3d& axis, double radius, double dx,
     return heading;
 }
 
+Support supportBelow(Vec3d x, double reach, double dx, SurfaceProbe& solid)
+{
+    for (double down = 0.0; down <= reach;) {
+        Vec3d g;
+        const double phi = solid.valueAndGradient(x, g);
+        if (phi < dx) {
+            Support s;
+            s.depth = down + std::max(phi, 0.0);
+            const double len = g.length();
+            if (len > 0.5) s.slope = 90.0 - surfaceAngle(g.z() / len);
+            return s;
+        }
+        const double step = std::max(phi, 0.5 * dx);
+        x.z() -= step;
+        down += step;
+    }
+    return Support();
+}
+
+Vec3d objectEdgeDirection(const Vec3d& x, double radius, double dx, SurfaceProbe& solid, Random& random)
+{
+    const double here = supportBelow(x, 8.0 * radius, dx, solid).depth;
+    if (!std::isfinite(here)) return Vec3d(0.0);
+    const double start = 2.0 * M_PI * random.uniform();
+    for (int k = 0; k < 16; ++k) {
+        const double a = start + 2.0 * M_PI * k / 16;
+        const Vec3d u(std::cos(a), std::sin(a), 0.0);
+        if (!std::isfinite(supportBelow(x + u * radius, here + 2.0 * radius, dx, solid).depth)) return u;
+    }
+    return Vec3d(0.0);
+}
+
 bool findHoldSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe, Random& random,
                   DepositSite& site)
 {

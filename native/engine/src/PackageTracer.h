@@ -6,6 +6,8 @@
 #include "SurfacePath.h"
 #include "SurfaceProbe.h"
 
+#include <limits>
+
 #include "snow/Buildup.h"
 #include "snow/WindField.h"
 
@@ -65,5 +67,26 @@ bool findHoldSite(const openvdb::Vec3d& surfacePoint, const openvdb::Vec3d& norm
 /// on their -X sides).
 openvdb::Vec3d dropDirection(const openvdb::Vec3d& x, const openvdb::Vec3d& axis, double radius,
                              double voxelSize, SurfaceProbe& probe, Random& random);
+
+/// What lies straight below a point: the object (phi_S) at @a depth, its slope there in degrees from
+/// level; depth is infinite (and slope NaN) when no object lies within the reach asked for.
+struct Support
+{
+    double depth = std::numeric_limits<double>::infinity();
+    double slope = std::numeric_limits<double>::quiet_NaN();
+};
+
+/// The object straight below @a x, found by stepping down through phi_S (steps of phi, so a few per
+/// narrow band), within @a reach.
+Support supportBelow(openvdb::Vec3d x, double reach, double voxelSize, SurfaceProbe& solid);
+
+/// The horizontal unit direction from @a x towards an edge of the object that holds the snow there:
+/// the first (of 16, from a random start) in which, @a radius away, no object lies within two radii
+/// below the one under @a x; zero where there is none (on ground, on a sphere's cap). It looks at the
+/// objects, not at the snow: the snow's own shape (the shoulder where it rounds off at a plate's edge,
+/// the flank of a mound) does not count, so going away from an edge never climbs a mound. (Looking at
+/// phi_D instead, remainders piled up into 30 cm mounds on a level plate under 12 cm of snow.)
+openvdb::Vec3d objectEdgeDirection(const openvdb::Vec3d& x, double radius, double voxelSize,
+                                   SurfaceProbe& solid, Random& random);
 
 } // namespace snow::_internal

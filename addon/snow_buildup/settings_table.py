@@ -93,7 +93,7 @@ SETTINGS = (
     Setting("deposit_domain", "enum", "Deposit Domain", "How a stable place turns a package into snow", "hold",
             "PACKAGES", items=(
                 ("hold", "Hold", "Keep each package where it lands: a deposit sized to hold it (2-4 package "
-                 "radii); only near the limit slope or an edge does snow pass on, downhill"),
+                 "radii); what it cannot hold goes inwards from an edge, or downhill near the limit slope"),
                 ("package_sphere", "Package Sphere", "The paper's rule: deposits only inside the package's "
                  "sphere, the rest hopping on (sheds much of the snow on level and pitched surfaces)"),
                 ("fit_volume", "Fit Volume", "The paper's rule with the deposit widened until it holds the "

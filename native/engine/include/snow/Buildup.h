@@ -20,8 +20,9 @@ enum class DepositDomain {
     /// own scale, its rim inside phi_D (resting on a curved surface whose sagitta is under half a
     /// voxel), in a domain of 2 r or, where that cannot hold the package, up to 4 r, its height fitted
     /// by measurement to the package; next to an edge the site first moves away from the drop. Only what
-    /// the widest stable shape cannot hold passes on, downhill or towards an edge, never in a random
-    /// direction. Level / 35-degree plates keep 75 / 71% of their snow against the paper's 53 / 42%.
+    /// the widest stable shape cannot hold passes on: next to an edge of a moderately sloped object,
+    /// inwards, away from it; elsewhere downhill; never in a random direction. Level / 35-degree plates
+    /// keep 98 / 91% of their snow at -5 C against the paper's 53 / 42%.
     Hold,
     /// The paper's literal rule: the package's own sphere. A stable shape there holds at most ~22% of
     /// the package (V_s <= 0.91 r^3 of 4.19 r^3), so each package becomes a chain of ~10-30 deposits

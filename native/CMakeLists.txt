@@ -17,6 +17,7 @@ add_library(snowengine STATIC
   engine/src/Mesh.cc
   engine/src/Meshing.cc
   engine/src/ScanConvert.cc
+  engine/src/SettingsSchema.cc
   engine/src/VdbFile.cc
   engine/src/WindField.cc
 )

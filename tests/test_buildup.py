@@ -274,17 +274,17 @@ def test_band_too_narrow_for_radius_is_refused():
 
 
 @pytest.mark.parametrize("field, value, message", [
-    ("temperature", 5.0, r"outside the model's range"),
-    ("radius", 0.0, r"radius = 0\.0+ is out of range"),
-    ("alpha", 1.5, r"alpha = 1\.5"),
-    ("snowfall", -1.0, r"snowfall = -1"),
-    ("buffer_size", 0, r"buffer size = 0"),
+    ("temperature", 5.0, r"setting 'temperature' is 5 but must be on \[-35, 0\] degrees C"),
+    ("radius", 0.0, r"setting 'radius' is 0 but must be on \[0\.0001, 100\] m"),
+    ("alpha", 1.5, r"setting 'alpha' is 1\.5"),
+    ("snowfall", -1.0, r"setting 'snowfall' is -1"),
+    ("buffer_size", 0, r"setting 'buffer_size' is 0"),
 ])
 def test_bad_settings_are_refused(field, value, message):
     solid = snowbuild.scan_convert([ground_slab(0.5)], 0.05, half_width=5)
     s = snowbuild.BuildupSettings()
-    setattr(s, field, value)
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError, match=message):  # an int out of range is refused as it is set
+        setattr(s, field, value)
         snowbuild.Simulation(solid, s)
 
 
@@ -325,5 +325,5 @@ def test_hold_domain_deposits_a_package_where_it_lands():
 
 def test_unknown_deposit_domain_is_refused():
     s = snowbuild.BuildupSettings()
-    with pytest.raises(ValueError, match=r"deposit_domain must be 'hold', 'package_sphere' or 'fit_volume', got 'cube'"):
+    with pytest.raises(ValueError, match=r"setting 'deposit_domain' is 'cube' but must be one of 'hold', 'package_sphere', 'fit_volume'"):
         s.deposit_domain = "cube"

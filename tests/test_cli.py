@@ -205,7 +205,7 @@ def test_free_removes_only_its_own_files(straight, tmp_path):
     (["--frames", "two"], r"--frames must be N \(frames 1\.\.N\) or FIRST-LAST"),
     (["--frames", "5-2"], r"--frames 5-2: need 0 <= FIRST <= LAST"),
     (["--temperature", "5"], r"setting 'temperature' is 5\.0 but must be on \[-35, 0\]"),
-    (["--voxel-size", "-0.1"], r"setting 'voxel_size' is -0\.1 but must be > 0"),
+    (["--voxel-size", "-0.1"], r"setting 'voxel_size' is -0\.1 but must be on \[0\.0001, 10\] m"),
     (["--threads", "-2"], r"--threads must be >= 0"),
 ])
 def test_bad_arguments(tmp_path, capsys, args, message):

@@ -42,13 +42,16 @@ SECTIONS = (
     ("PACKAGES", "Snow Packages"),
 )
 
-# Defaults equal the engine's own (BuildupSettings().to_dict()), except the voxel size: the engine's
-# 0.02 m makes a default 2 m scene slow for a first try, 0.05 m bakes it in seconds.
+# Kinds, hard ranges and defaults are copies of the engine's settings table (snowbuild.settings_schema(),
+# declared in SettingsSchema.h), held equal by tests/test_settings_schema.py, so the panel never offers
+# a value a bake refuses. Two departures: the voxel size defaults to 0.05 m (the scene format's 0.02 m
+# makes a default 2 m scene slow for a first try; 0.05 m bakes it in seconds), and the seed stops at
+# 2^31 - 1, the largest value a Blender IntProperty holds.
 SETTINGS = (
     Setting("voxel_size", "float", "Voxel Size",
             "Edge of one voxel of the level sets: the resolution of the snow (smaller is finer and slower; "
             "halving it costs about 4-8 times the time and memory)",
-            0.05, "RESOLUTION", min=0.001, max=10.0, soft_min=0.005, soft_max=0.5, unit="LENGTH", precision=3,
+            0.05, "RESOLUTION", min=0.0001, max=10.0, soft_min=0.005, soft_max=0.5, unit="LENGTH", precision=3,
             cli_help="m"),
     Setting("temperature", "float", "Temperature (°C)",
             "Air temperature in degrees Celsius: it sets the angle of repose, the steepest slope snow stays "
@@ -56,10 +59,10 @@ SETTINGS = (
             -5.0, "SNOWFALL", min=-35.0, max=0.0, precision=1, cli_help="°C"),
     Setting("snowfall", "float", "Snowfall per Frame",
             "Depth of fresh snow that falls per frame on open, flat ground", 0.01, "SNOWFALL",
-            min=0.0, max=10.0, soft_max=0.1, unit="LENGTH", precision=3, cli_help="m"),
+            min=0.0, max=100.0, soft_max=0.1, unit="LENGTH", precision=3, cli_help="m"),
     Setting("terminal_speed", "float", "Fall Speed",
             "Terminal fall speed of a snowflake in still air (dry snow falls at about 0.5-1.5 m/s); slower "
-            "flakes drift further in the wind", 1.0, "SNOWFALL", min=0.01, max=100.0, soft_min=0.1,
+            "flakes drift further in the wind", 1.0, "SNOWFALL", min=0.05, max=10.0, soft_min=0.1,
             soft_max=5.0, unit="VELOCITY", precision=2, cli_help="m/s"),
     Setting("seed", "int", "Seed", "Random seed of where snow packages are emitted", 0, "SNOWFALL",
             min=0, max=2**31 - 1),
@@ -78,10 +81,10 @@ SETTINGS = (
     Setting("radius", "float", "Package Radius",
             "Radius of a snow package, the unit in which snow falls, slides and settles: the smallest "
             "feature of the snow's shape (keep it at one voxel or more)", 0.05, "PACKAGES",
-            min=0.0001, max=10.0, soft_min=0.005, soft_max=0.5, unit="LENGTH", precision=3, cli_help="m"),
+            min=0.0001, max=100.0, soft_min=0.005, soft_max=0.5, unit="LENGTH", precision=3, cli_help="m"),
     Setting("alpha", "float", "Smoothing",
             "Shape of one deposit: the part of the package radius with a rounded top (the paper's alpha)",
-            0.8, "PACKAGES", min=0.01, max=1.0, precision=2),
+            0.8, "PACKAGES", min=0.001, max=1.0, precision=2),
     Setting("buffer_size", "int", "Batch Size",
             "Deposits applied together before the surface is updated: smaller is more exact, larger faster",
             128, "PACKAGES", min=1, max=1 << 20, soft_max=1024),

@@ -9,6 +9,7 @@
 #include "snow/Mesh.h"
 #include "snow/Meshing.h"
 #include "snow/ScanConvert.h"
+#include "snow/SettingsSchema.h"
 #include "snow/ShapeFunction.h"
 #include "snow/VdbFile.h"
 
@@ -19,6 +20,7 @@
 #include <pybind11/stl.h>
 
 #include <array>
+#include <deque>
 #include <string>
 #include <vector>
 
@@ -210,45 +212,77 @@ py::dict statsToDict(const snow::FrameStats& s)
     return d;
 }
 
-const char* depositDomainName(snow::DepositDomain d)
+/// A setting's value as Python sees it: float, int or the choice's name.
+py::object settingValue(const snow::SettingSpec& spec, const snow::BuildupSettings& s)
 {
-    switch (d) {
-    case snow::DepositDomain::PackageSphere: return "package_sphere";
-    case snow::DepositDomain::FitVolume: return "fit_volume";
-    case snow::DepositDomain::Hold: break;
+    switch (spec.kind) {
+    case snow::SettingSpec::Kind::Float: return py::float_(spec.get(s));
+    case snow::SettingSpec::Kind::Int: return py::int_(spec.getInt(s));
+    case snow::SettingSpec::Kind::Choice: break;
     }
-    return "hold";
+    return py::str(spec.getChoice(s));
 }
 
-snow::DepositDomain depositDomainFromName(const std::string& name)
+void setSettingValue(const snow::SettingSpec& spec, snow::BuildupSettings& s, const py::object& value)
 {
-    if (name == "hold") return snow::DepositDomain::Hold;
-    if (name == "package_sphere") return snow::DepositDomain::PackageSphere;
-    if (name == "fit_volume") return snow::DepositDomain::FitVolume;
-    throw snow::InvalidInput("deposit_domain must be 'hold', 'package_sphere' or 'fit_volume', got '" + name + "'");
+    static const char* wanted[] = {"a number", "a whole number", "a name"};
+    const bool isBool = py::isinstance<py::bool_>(value);
+    const bool ok = !isBool && (spec.kind == snow::SettingSpec::Kind::Float ? py::isinstance<py::float_>(value) ||
+                                                                               py::isinstance<py::int_>(value)
+                                : spec.kind == snow::SettingSpec::Kind::Int ? py::isinstance<py::int_>(value)
+                                                                            : py::isinstance<py::str>(value));
+    if (!ok) {
+        throw py::type_error("setting '" + spec.name + "' must be " + wanted[int(spec.kind)] + ", got " +
+                             std::string(py::str(py::repr(value))));
+    }
+    switch (spec.kind) {
+    case snow::SettingSpec::Kind::Float: spec.set(s, value.cast<double>()); return;
+    case snow::SettingSpec::Kind::Int: {
+        const py::int_ big(value);
+        if (big < py::int_(spec.minInt) || big > py::int_(spec.maxInt)) {
+            throw snow::InvalidInput("setting '" + spec.name + "' is " + std::string(py::str(py::object(big))) +
+                                     " but must be on " + spec.describeRange());
+        }
+        spec.setInt(s, value.cast<std::int64_t>());
+        return;
+    }
+    case snow::SettingSpec::Kind::Choice: spec.setChoice(s, value.cast<std::string>()); return;
+    }
 }
 
 py::dict settingsToDict(const snow::BuildupSettings& s)
 {
     py::dict d;
-    d["temperature"] = s.temperature;
-    d["radius"] = s.radius;
-    d["alpha"] = s.alpha;
-    d["snowfall"] = s.snowfall;
-    d["terminal_speed"] = s.terminalSpeed;
-    d["buffer_size"] = s.bufferSize;
-    d["seed"] = s.seed;
-    d["min_package_volume"] = s.minPackageVolume;
-    d["max_steps"] = s.maxSteps;
-    d["deposit_domain"] = depositDomainName(s.depositDomain);
-    d["wind_speed"] = s.wind.speed;
-    d["wind_direction"] = s.wind.direction;
-    d["wind_resolution"] = s.wind.resolution;
-    d["wind_padding"] = s.wind.padding;
-    d["wind_tolerance"] = s.wind.tolerance;
-    d["wind_max_iterations"] = s.wind.maxIterations;
-    d["flutter"] = s.flutter;
+    for (const snow::SettingSpec& spec : snow::settingsSchema()) d[spec.name.c_str()] = settingValue(spec, s);
     return d;
+}
+
+/// settings_schema(): the engine's table of settings, one dict each, in documentation order.
+py::list settingsSchemaList()
+{
+    static const char* kinds[] = {"float", "int", "choice"};
+    const snow::BuildupSettings defaults;
+    py::list out;
+    for (const snow::SettingSpec& spec : snow::settingsSchema()) {
+        py::dict d;
+        d["name"] = spec.name;
+        d["kind"] = kinds[int(spec.kind)];
+        d["default"] = settingValue(spec, defaults);
+        if (spec.kind == snow::SettingSpec::Kind::Int) {
+            d["min"] = py::int_(spec.minInt);
+            d["max"] = py::int_(spec.maxInt);
+        } else if (spec.kind == snow::SettingSpec::Kind::Float) {
+            d["min"] = spec.min;
+            d["max"] = spec.max;
+        }
+        d["unit"] = spec.unit;
+        d["doc"] = spec.doc;
+        d["cached"] = spec.cached;
+        d["choices"] = py::tuple(py::cast(spec.choices));
+        d["range"] = spec.describeRange();
+        out.append(d);
+    }
+    return out;
 }
 
 void registerExceptions(py::module_& m)
@@ -476,33 +510,22 @@ PYBIND11_MODULE(_core, m)
         }, py::arg("axis"), "Which faces normal to the axis no air passes, indexed [i, j, k] (face i lies "
                             "between cells i-1 and i along that axis).");
 
-    py::class_<snow::BuildupSettings>(m, "BuildupSettings")
+    py::class_<snow::BuildupSettings> settings(m, "BuildupSettings");
+    // One property per row of the engine's settings table (SettingsSchema.h), so a setting is declared
+    // once; settings_schema() gives the table itself.
+    static std::deque<std::string> docs;  // pybind11 keeps the pointers
+    for (const snow::SettingSpec& spec : snow::settingsSchema()) {
+        const snow::SettingSpec* row = &spec;  // the table is static: the pointer outlives the module
+        docs.push_back(spec.doc + " (" + spec.describeRange() + ")");
+        settings.def_property(spec.name.c_str(),
+            py::cpp_function([row](const snow::BuildupSettings& s) { return settingValue(*row, s); }),
+            py::cpp_function([row](snow::BuildupSettings& s, const py::object& v) { setSettingValue(*row, s, v); }),
+            docs.back().c_str());
+    }
+    m.def("settings_schema", &settingsSchemaList,
+          "The engine's settings: name, kind, default, min, max (inclusive), unit, doc, cached, choices, range.");
+    settings
         .def(py::init<>())
-        .def_readwrite("temperature", &snow::BuildupSettings::temperature)
-        .def_readwrite("radius", &snow::BuildupSettings::radius)
-        .def_readwrite("alpha", &snow::BuildupSettings::alpha)
-        .def_readwrite("snowfall", &snow::BuildupSettings::snowfall)
-        .def_readwrite("terminal_speed", &snow::BuildupSettings::terminalSpeed)
-        .def_readwrite("buffer_size", &snow::BuildupSettings::bufferSize)
-        .def_readwrite("seed", &snow::BuildupSettings::seed)
-        .def_readwrite("min_package_volume", &snow::BuildupSettings::minPackageVolume)
-        .def_readwrite("max_steps", &snow::BuildupSettings::maxSteps)
-        .def_property("deposit_domain",
-            [](const snow::BuildupSettings& s) { return depositDomainName(s.depositDomain); },
-            [](snow::BuildupSettings& s, const std::string& name) { s.depositDomain = depositDomainFromName(name); })
-        .def_property("wind_speed", [](const snow::BuildupSettings& s) { return s.wind.speed; },
-                      [](snow::BuildupSettings& s, double v) { s.wind.speed = v; })
-        .def_property("wind_direction", [](const snow::BuildupSettings& s) { return s.wind.direction; },
-                      [](snow::BuildupSettings& s, double v) { s.wind.direction = v; })
-        .def_property("wind_resolution", [](const snow::BuildupSettings& s) { return s.wind.resolution; },
-                      [](snow::BuildupSettings& s, int v) { s.wind.resolution = v; })
-        .def_property("wind_padding", [](const snow::BuildupSettings& s) { return s.wind.padding; },
-                      [](snow::BuildupSettings& s, double v) { s.wind.padding = v; })
-        .def_property("wind_tolerance", [](const snow::BuildupSettings& s) { return s.wind.tolerance; },
-                      [](snow::BuildupSettings& s, double v) { s.wind.tolerance = v; })
-        .def_property("wind_max_iterations", [](const snow::BuildupSettings& s) { return s.wind.maxIterations; },
-                      [](snow::BuildupSettings& s, int v) { s.wind.maxIterations = v; })
-        .def_readwrite("flutter", &snow::BuildupSettings::flutter)
         .def("validate", &snow::validateSettings)
         .def("to_dict", &settingsToDict);
 

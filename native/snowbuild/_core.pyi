@@ -126,7 +126,13 @@ class BuildupSettings:
     wind_max_iterations: int  # advection-projection iterations of the first solve
     flutter: float  # amplitude of seeded random gusts on falling packages (m/s)
     def __init__(self) -> None: ...
-    def to_dict(self) -> dict[str, float | int]: ...
+    def validate(self) -> None:
+        """Raise ValueError naming the first setting out of its range (settings_schema())."""
+    def to_dict(self) -> dict[str, float | int | str]: ...
+
+def settings_schema() -> list[dict]:
+    """The engine's settings, in documentation order: name, kind ("float", "int", "choice"), default, min
+    and max (inclusive; numbers only), unit, doc, cached, choices, range (as messages print it)."""
 
 class Simulation:
     """The dual level set plus the buildup state between frames; one run_frame() call runs one frame."""

@@ -58,17 +58,9 @@ def parse_frames(text: str) -> tuple[int, int]:
 
 def _setting_options() -> list[tuple[str, str, type]]:
     """(option, setting, type) for every setting but 'frames'."""
-    defaults = _scene.validate_settings({}, "defaults")
-    out = []
-    for name in _scene.valid_setting_names():
-        if name == "frames":
-            continue
-        if name in _scene.SETTING_CHOICES:
-            out.append(("--" + name.replace("_", "-"), name, str))
-            continue
-        kind = _scene._KNOWN.get(name, ("int" if isinstance(defaults.get(name), int) else "float",))[0]
-        out.append(("--" + name.replace("_", "-"), name, int if kind == "int" else float))
-    return out
+    types = {"choice": str, "int": int, "float": float}
+    return [("--" + row["name"].replace("_", "-"), row["name"], types[row["kind"]])
+            for row in _scene.settings_schema() if row["name"] != "frames"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -28,14 +28,9 @@ Objects (at least one; names unique and non-empty):
   ``matrix_world`` prints (translation in the last column), finite, affine (last row ``0 0 0 1``) and not
   singular. World vertex = matrix @ (x, y, z, 1).
 
-Settings (all optional; unknown keys are refused with the list of valid ones):
-
-* ``voxel_size`` (m, > 0, default 0.02): the level sets' voxel edge.
-* ``frames`` (int >= 0, default 24): frames 1..frames are baked (frame 0, before any snow, always is).
-* every field of :class:`snowbuild.BuildupSettings`, defaulting to its value there: ``temperature`` (degC
-  on [-35, 0]), ``radius`` (package radius, m, > 0), ``alpha`` ((0, 1]), ``snowfall`` (m of snow per
-  frame, >= 0), ``terminal_speed`` (m/s, > 0), ``buffer_size`` (int >= 1), ``seed`` (int >= 0),
-  ``min_package_volume`` (m^3, >= 0; 0 = one voxel), ``max_steps`` (int >= 1).
+Settings (all optional; unknown keys are refused with the list of valid ones): ``voxel_size`` and
+``frames``, and every field of :class:`snowbuild.BuildupSettings`. Their kinds, defaults, ranges and
+units are :func:`settings_schema`'s (the engine's own table); SCENE_FORMAT.md prints it.
 
 Top-level keys other than ``objects`` and ``settings`` are refused, except ``comment`` (any value).
 
@@ -60,6 +55,8 @@ from . import meshio
 __all__ = [
     "SCENE_SETTINGS",
     "SETTING_CHOICES",
+    "settings_schema",
+    "settings_table_markdown",
     "Scene",
     "SceneObject",
     "buildup_settings",
@@ -73,45 +70,42 @@ __all__ = [
 
 # ---- settings -------------------------------------------------------------------------------------
 
-# name: (kind, default or None for "BuildupSettings' default", low, low_inclusive, high, high_inclusive)
-_Range = tuple[str, Any, float | None, bool, float | None, bool]
-_KNOWN: dict[str, _Range] = {
-    "voxel_size": ("float", 0.02, 0.0, False, None, False),
-    "frames": ("int", 24, 0, True, 1_000_000, True),
-    "temperature": ("float", None, -35.0, True, 0.0, True),
-    "radius": ("float", None, 0.0, False, None, False),
-    "alpha": ("float", None, 0.0, False, 1.0, True),
-    "snowfall": ("float", None, 0.0, True, None, False),
-    "terminal_speed": ("float", None, 0.0, False, None, False),
-    "buffer_size": ("int", None, 1, True, None, False),
-    "seed": ("int", None, 0, True, 2**63 - 1, True),
-    "min_package_volume": ("float", None, 0.0, True, None, False),
-    "max_steps": ("int", None, 1, True, None, False),
-}
-# Settings that take one of a few names (the engine's enums, as text).
+# The scene's own settings. Every other setting is a row of the engine's table (_core.settings_schema(),
+# declared once in native/engine/include/snow/SettingsSchema.h): its kind, default, inclusive range,
+# unit and doc come from there, so this module, the command line, the add-on's panel and SCENE_FORMAT.md
+# cannot disagree with the engine (tests/test_settings_schema.py holds the copies to it).
+_SCENE_ROWS = (
+    {"name": "voxel_size", "kind": "float", "default": 0.02, "min": 1e-4, "max": 10.0, "unit": "m",
+     "doc": "voxel edge of the level sets", "cached": True, "choices": (), "range": "[0.0001, 10] m"},
+    {"name": "frames", "kind": "int", "default": 24, "min": 0, "max": 1_000_000, "unit": "",
+     "doc": "frames 1..frames are baked; --frames overrides", "cached": False, "choices": (),
+     "range": "[0, 1000000]"},
+)
+SCENE_SETTINGS = tuple(row["name"] for row in _SCENE_ROWS)  # settings of the scene, not of BuildupSettings
+
+
+def settings_schema() -> tuple[dict[str, Any], ...]:
+    """Every setting a scene takes, in documentation order: the scene's own, then the engine's. Each is a
+    dict with name, kind ("float", "int" or "choice"), default, min and max (inclusive; numbers only),
+    unit, doc, cached (whether a baked cache depends on it), choices and range (as messages print it)."""
+    return _SCENE_ROWS + tuple(_core.settings_schema())
+
+
+def _rows() -> dict[str, dict[str, Any]]:
+    return {row["name"]: row for row in settings_schema()}
+
+
 SETTING_CHOICES: dict[str, tuple[str, ...]] = {
-    "deposit_domain": ("hold", "package_sphere", "fit_volume"),
-}
-SCENE_SETTINGS = ("voxel_size", "frames")  # settings of the scene itself, not of BuildupSettings
-_STUB_BUILDUP = ("temperature", "radius", "alpha", "snowfall", "terminal_speed", "buffer_size", "seed",
-                 "min_package_volume", "max_steps")
-
-
-def _buildup_defaults() -> dict[str, Any] | None:
-    cls = getattr(_core, "BuildupSettings", None)
-    if cls is None:
-        return None
-    return dict(cls().to_dict())
+    row["name"]: tuple(row["choices"]) for row in _core.settings_schema() if row["kind"] == "choice"}
 
 
 def buildup_setting_names() -> tuple[str, ...]:
-    """The fields of snowbuild.BuildupSettings (from the engine when it has them, else the documented ones)."""
-    d = _buildup_defaults()
-    return tuple(d) if d is not None else _STUB_BUILDUP
+    """The fields of snowbuild.BuildupSettings, in the engine's order."""
+    return tuple(row["name"] for row in _core.settings_schema())
 
 
 def valid_setting_names() -> tuple[str, ...]:
-    return SCENE_SETTINGS + tuple(k for k in buildup_setting_names() if k not in SCENE_SETTINGS)
+    return tuple(row["name"] for row in settings_schema())
 
 
 def _check_value(key: str, value: Any, kind: str, where: str) -> float | int:
@@ -128,72 +122,49 @@ def _check_value(key: str, value: Any, kind: str, where: str) -> float | int:
     return float(value)
 
 
-def _describe_range(low, low_inc, high, high_inc) -> str:
-    if low is not None and high is not None:
-        return f"on {'[' if low_inc else '('}{low:g}, {high:g}{']' if high_inc else ')'}"
-    if low is not None:
-        return f"{'>=' if low_inc else '>'} {low:g}"
-    return f"{'<=' if high_inc else '<'} {high:g}"
-
-
 def validate_settings(settings: Mapping[str, Any], where: str = "settings",
                       fill_defaults: bool = True) -> dict[str, Any]:
-    """Check a settings mapping and return a clean dict (ints as int, floats as float).
-
-    With fill_defaults, every valid setting is present afterwards: voxel_size and frames from this module,
-    the rest from snowbuild.BuildupSettings() when the engine has it. Raises ValueError naming `where`,
-    the setting and the allowed values.
+    """Check a settings mapping against settings_schema() and return a clean dict (ints as int, floats as
+    float); with fill_defaults every setting is present afterwards, at its default where not given.
+    Raises ValueError naming `where`, the setting, its value and its range, before anything is computed.
     """
     if not isinstance(settings, Mapping):
         raise ValueError(f"{where}: 'settings' must be an object of name: value, got {type(settings).__name__}")
-    valid = valid_setting_names()
-    defaults = _buildup_defaults()
+    rows = _rows()
     out: dict[str, Any] = {}
     for key, value in settings.items():
-        if key not in valid:
-            raise ValueError(f"{where}: unknown setting {key!r}; valid settings are: {', '.join(valid)}")
-        if key in SETTING_CHOICES:
-            if value not in SETTING_CHOICES[key]:
-                raise ValueError(f"{where}: setting '{key}' is {value!r} but must be one of "
-                                 f"{', '.join(map(repr, SETTING_CHOICES[key]))}")
+        row = rows.get(key)
+        if row is None:
+            raise ValueError(f"{where}: unknown setting {key!r}; valid settings are: {', '.join(rows)}")
+        if row["kind"] == "choice":
+            if value not in row["choices"]:
+                raise ValueError(f"{where}: setting '{key}' is {value!r} but must be {row['range']}")
             out[key] = value
             continue
-        if key in _KNOWN:
-            kind, _, low, low_inc, high, high_inc = _KNOWN[key]
-        else:  # a field the engine has that this module does not know: take its kind from the default
-            kind = "int" if defaults is not None and isinstance(defaults.get(key), int) else "float"
-            low = high = None
-            low_inc = high_inc = True
-        v = _check_value(key, value, kind, where)
-        ok = True
-        if low is not None and (v < low or (v == low and not low_inc)):
-            ok = False
-        if high is not None and (v > high or (v == high and not high_inc)):
-            ok = False
-        if not ok:
-            raise ValueError(f"{where}: setting '{key}' is {v!r} but must be "
-                             f"{_describe_range(low, low_inc, high, high_inc)}")
+        v = _check_value(key, value, row["kind"], where)
+        if not row["min"] <= v <= row["max"]:
+            raise ValueError(f"{where}: setting '{key}' is {v!r} but must be on {row['range']}")
         out[key] = v
     if fill_defaults:
-        full: dict[str, Any] = {}
-        for key in valid:
-            if key in out:
-                full[key] = out[key]
-            elif key in _KNOWN and _KNOWN[key][1] is not None:
-                full[key] = _KNOWN[key][1]
-            elif defaults is not None and key in defaults:
-                full[key] = defaults[key]
-        out = full
+        out = {key: out.get(key, row["default"]) for key, row in rows.items()}
     return out
+
+
+def settings_table_markdown() -> str:
+    """The settings table of SCENE_FORMAT.md, made from settings_schema() (a test keeps the file equal)."""
+    lines = ["| key | default | valid | meaning |", "| --- | --- | --- | --- |"]
+    for row in settings_schema():
+        default = f'`"{row["default"]}"`' if row["kind"] == "choice" else f"{row['default']:g}"
+        valid = row["range"] if row["kind"] != "choice" else ", ".join(f'`"{c}"`' for c in row["choices"])
+        if row["kind"] == "int":
+            valid = "int on " + valid
+        lines.append(f"| `{row['name']}` | {default} | {valid} | {row['doc']} |")
+    return "\n".join(lines)
 
 
 def buildup_settings(settings: Mapping[str, Any]):
     """A snowbuild.BuildupSettings with every buildup field of `settings` set (scene-only keys skipped)."""
-    cls = getattr(_core, "BuildupSettings", None)
-    if cls is None:
-        raise RuntimeError("this build of snowbuild has no buildup engine (snowbuild.BuildupSettings is "
-                           "missing); rebuild it with scripts/setup.sh")
-    s = cls()
+    s = _core.BuildupSettings()
     names = set(buildup_setting_names())
     for key, value in settings.items():
         if key in names:

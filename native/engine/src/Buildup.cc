@@ -7,6 +7,7 @@
 #include "snow/AngleOfRepose.h"
 #include "snow/Error.h"
 #include "snow/Measure.h"
+#include "snow/SettingsSchema.h"
 #include "snow/ShapeFunction.h"
 
 #include <openvdb/tools/Prune.h>
@@ -48,13 +49,7 @@ private:
     std::chrono::steady_clock::time_point mStart = std::chrono::steady_clock::now();
 };
 
-void requireRange(const char* name, double value, double lo, double hi, const char* unit)
-{
-    if (!std::isfinite(value) || value < lo || value > hi) {
-        throw InvalidInput(std::string(name) + " = " + std::to_string(value) + " is out of range; use " +
-                           std::to_string(lo) + " to " + std::to_string(hi) + " " + unit);
-    }
-}
+
 
 /// World-space box of a grid's active voxel centres.
 openvdb::BBoxd activeWorldBox(const openvdb::FloatGrid& grid)
@@ -427,22 +422,6 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
 
 } // namespace
 
-void validateSettings(const BuildupSettings& s)
-{
-    angleOfRepose(s.temperature);  // throws with the valid range
-    requireRange("radius", s.radius, 1e-4, 100.0, "m");
-    requireRange("alpha", s.alpha, 1e-3, 1.0, "(shape smoothing, 0 < alpha <= 1)");
-    requireRange("snowfall", s.snowfall, 0.0, 100.0, "m of snow per frame");
-    requireRange("terminal speed", s.terminalSpeed, 0.05, 10.0, "m/s");
-    requireRange("buffer size", s.bufferSize, 1, 1 << 20, "deposits");
-    requireRange("minimum package volume", s.minPackageVolume, 0.0, 1e6, "m^3");
-    requireRange("max steps", s.maxSteps, 10, 1e9, "steps");
-    requireRange("flutter", s.flutter, 0.0, 10.0, "m/s");
-    requireRange("wind speed", s.wind.speed, 0.0, 100.0, "m/s");
-    requireRange("wind direction", s.wind.direction, -360.0, 360.0, "degrees");
-    requireRange("wind resolution", s.wind.resolution, 8, 512, "cells along the longest axis");
-    requireRange("wind padding", s.wind.padding, 0.0, 4.0, "(fraction of the scene's size)");
-}
 
 double Simulation::requiredHalfWidth(double radius, double voxelSize)
 {

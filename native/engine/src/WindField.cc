@@ -2,6 +2,7 @@
 
 #include "snow/Error.h"
 #include "snow/Measure.h"
+#include "snow/SettingsSchema.h"
 
 #include "PressureMultigrid.h"
 
@@ -79,16 +80,7 @@ double parallelMax(std::size_t n, F&& term)
 
 WindField::WindField(const openvdb::BBoxd& scene, const WindSettings& settings) : mSettings(settings)
 {
-    if (!std::isfinite(settings.speed) || settings.speed < 0.0 || settings.speed > 100.0) {
-        throw InvalidInput("wind speed " + std::to_string(settings.speed) + " m/s is out of range; use 0 to 100");
-    }
-    if (settings.resolution < 8 || settings.resolution > 512) {
-        throw InvalidInput("wind resolution " + std::to_string(settings.resolution) +
-                           " is out of range; use 8 to 512 cells along the longest axis");
-    }
-    if (!std::isfinite(settings.padding) || settings.padding < 0.0 || settings.padding > 4.0) {
-        throw InvalidInput("wind padding must lie in [0, 4] (fraction of the scene's size)");
-    }
+    validateWindSettings(settings);
     const double a = settings.direction * M_PI / 180.0;
     mWind = Vec3d(std::cos(a), std::sin(a), 0.0) * settings.speed;
     const Vec3d extent = scene.extents();

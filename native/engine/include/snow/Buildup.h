@@ -50,7 +50,8 @@ struct BuildupSettings
     double flutter = 0.0;          ///< amplitude of seeded random gusts on wind packages (m/s)
 };
 
-/// Throws InvalidInput naming the bad setting and its valid range.
+/// Throws InvalidInput naming the bad setting, its value and its valid range (settingsSchema(),
+/// SettingsSchema.h, declares the ranges).
 void validateSettings(const BuildupSettings& settings);
 
 /// What one frame did. Volumes in m^3, times in seconds.

@@ -93,3 +93,23 @@ def test_gil_is_released_during_scan_conversion(sphere_mesh):
     done.set()
     t.join()
     assert len(ticks) > 10
+
+
+def test_grid_with_an_offset_transform_is_refused(tmp_path):
+    """The engine maps world to index as p / dx: a level set from another tool whose transform is
+    translated would be snowed on in the wrong place, so it is refused with the fix."""
+    path = str(tmp_path / "offset.vdb")
+    script = textwrap.dedent(f"""
+        import pyopenvdb as openvdb
+        g = openvdb.createLevelSetSphere(0.5, center=(0, 0, 0), voxelSize=0.05, halfWidth=6.0)
+        g.transform = openvdb.createLinearTransform(voxelSize=0.05)
+        g.transform.translate((0.3, 0.0, 0.0))
+        g.name = "solid"
+        openvdb.write({path!r}, grids=[g])
+    """)
+    proc = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, timeout=60,
+                          env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
+    assert proc.returncode == 0, proc.stderr
+    grids, _ = snowbuild.read_vdb(path)
+    with pytest.raises(ValueError, match=r"grid 'solid' has a transform other than a plain voxel scale"):
+        snowbuild.Simulation(grids["solid"], snowbuild.BuildupSettings())

@@ -36,6 +36,7 @@ _classes = (preferences.SnowBuildupPreferences,) + operators.classes + panel.cla
 
 def register():
     properties.register()
+    properties.display_changed = baking.update_display
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object.append(operators.draw_object_menu)
@@ -55,3 +56,4 @@ def unregister():
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     properties.unregister()
+    properties.display_changed = None

@@ -11,7 +11,7 @@ import tempfile
 import bpy
 
 from . import bake_job, cache, mesh_export, native, scene_import, settings_table
-from .properties import GRID_OF_OUTPUT
+from .settings_table import GRID_OF_OUTPUT
 
 
 # Open meshes (a ground plane) are given this many voxels of thickness below them (mesh_export.solidify_down).

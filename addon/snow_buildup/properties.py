@@ -12,18 +12,17 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 from . import settings_table
 
 DEFAULT_CACHE = "//snow_cache/"
-OUTPUTS = (
-    ("SNOW", "Snow Layer", "Only the snow, to show with the objects (grid 'snow')"),
-    ("SURFACE", "Snow + Objects", "One mesh of the objects under their snow (grid 'surface'); it encloses the "
-     "objects, so hide them to see their colours"),
-)
-GRID_OF_OUTPUT = {"SNOW": "snow", "SURFACE": "surface"}
+OUTPUTS = settings_table.OUTPUTS
+GRID_OF_OUTPUT = settings_table.GRID_OF_OUTPUT
+
+# What to do when Output or Gap changes: set by register() in __init__.py (baking.update_display), so
+# this module needs nothing of the logic that acts on the properties.
+display_changed = None
 
 
 def _display_changed(self, context):
-    from . import baking  # the display is logic, not a property concern
-
-    baking.update_display(context.scene)
+    if display_changed is not None:
+        display_changed(context.scene)
 
 
 def _bpy_property(setting):

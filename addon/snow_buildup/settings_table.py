@@ -106,6 +106,14 @@ SETTINGS = (
 
 BY_NAME = {s.name: s for s in SETTINGS}
 
+# What the baked mesh shows, and the grid of each frame it is made from.
+OUTPUTS = (
+    ("SNOW", "Snow Layer", "Only the snow, to show with the objects (grid 'snow')"),
+    ("SURFACE", "Snow + Objects", "One mesh of the objects under their snow (grid 'surface'); it encloses the "
+     "objects, so hide them to see their colours"),
+)
+GRID_OF_OUTPUT = {"SNOW": "snow", "SURFACE": "surface"}
+
 
 def available(engine_names):
     """The rows the engine has, in table order."""

@@ -14,7 +14,7 @@ double angleOfRepose(double t)
         throw InvalidInput("temperature " + std::to_string(t) + " degC is outside the model's range "
                            "[-35, 0] degC; choose a temperature in that range");
     }
-    // The PDF lost the exponent: 50 - 30 |T + 6|^-0.25 is the reading continuous at -8.5 (NOTES.md).
+    // The PDF lost the exponent: 50 - 30 |T + 6|^-0.25 is the reading continuous at -8.5 (docs/model.md).
     if (t < -8.5) return 50.0 - 30.0 * std::pow(std::abs(t + 6.0), -0.25);
     return -(26.1418 / 8.5) * t;
 }

@@ -509,6 +509,14 @@ void Simulation::checkGrids() const
     if (mSolid->transform() != mSurface->transform()) {
         throw InvalidInput("solid and surface grids have different transforms");
     }
+    // The tracer and the deposits map world to index as p / dx and back as ijk * dx: a grid from
+    // another tool with a translated, rotated or non-linear transform would be snowed on in the wrong
+    // place without a word.
+    if (mSolid->transform().mapType() != openvdb::math::UniformScaleMap::mapType()) {
+        throw InvalidInput("grid '" + mSolid->getName() + "' has a transform other than a plain voxel scale "
+                           "(index (0, 0, 0) at the world origin, no rotation); resample it with "
+                           "openvdb.tools or scan-convert the meshes with snowbuild.scan_convert");
+    }
     if (mSolid->activeVoxelCount() == 0) throw InvalidInput("the solid level set is empty");
     const double dx = mSolid->voxelSize()[0];
     const double have = mSolid->background() / dx;

@@ -10,7 +10,7 @@ Scenes, built from Python geometry so both tools get the very same meshes (plain
 world-space vertices, identity matrices):
 
 * ``bunny``: ``snowbuild.bench.scene_fig10``'s geometry (CGAL's bunny, 0.8 m high, on a 1.2 x 1.2 x 0.05 m
-  plate, from ``bench._scan_model`` and ``scene._box``) and its settings (voxel 1.2/128 m, r = 0.10 m,
+  plate, from ``bench._scan_model`` and ``scene.box_mesh``) and its settings (voxel 1.2/128 m, r = 0.10 m,
   -5 degC, the benchmark's snowfall per frame), 25 frames as the benchmark runs it.
 * ``slab``: ``tests/test_buildup.py::test_sheltered_ground_under_a_slab_gets_almost_no_snow``: a 2.8 x
   2.8 x 0.2 m ground slab (top at z = 0), four 0.1 x 0.1 x 0.5 m legs at (+-0.6, +-0.6) and a 1.5 x 1.5 x
@@ -90,7 +90,7 @@ for _path in (os.path.join(REPO, "build", "python"), os.path.join(REPO, "addon")
 import snowbuild  # noqa: E402
 from snowbuild import bench  # noqa: E402
 from snowbuild.analysis import snow_depth_map  # noqa: E402
-from snowbuild.scene import _box  # noqa: E402
+from snowbuild.scene import box_mesh  # noqa: E402
 
 # Real Snow's "height" is not the depth it gives: on flat open ground its layer measured 0.033, 0.100 and
 # 0.20 m deep for height 0.1, 0.3 and 0.6 (this script, slab scene). Its height is set to 3 x the depth
@@ -106,7 +106,7 @@ LEG_HALF = 0.05
 # ---- scenes ------------------------------------------------------------------------------------------
 
 def _placed(size, lo):
-    v, t, q = _box(*size)
+    v, t, q = box_mesh(*size)
     return v + np.asarray(lo) + np.asarray(size) / 2, t, q
 
 
@@ -122,7 +122,7 @@ def scene_slab(_cache):
 
 def scene_bunny(cache):
     v, t, q = bench._scan_model("data/meshes/bunny00.off", cache, 0.8)
-    pv, pt, pq = _box(1.2, 1.2, 0.05)
+    pv, pt, pq = box_mesh(1.2, 1.2, 0.05)
     parts = [("bunny", (v, t, q)), ("plane", (pv + [0.0, 0.0, -0.025], pt, pq))]
     _, settings, _ = bench.scene_fig10(cache)  # the benchmark's own settings (the same geometry as above)
     return parts, dict(settings), 25

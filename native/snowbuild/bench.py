@@ -33,7 +33,7 @@ from . import _core
 from .analysis import snow_depth_map
 from .images import write_depth_png
 from .meshio import read_mesh
-from .scene import _box, _plane
+from .scene import box_mesh
 
 CGAL_DATA = "/usr/share/doc/libcgal-dev/data.tar.gz"  # Debian's libcgal-demo: real scanned meshes
 
@@ -63,22 +63,22 @@ def _scan_model(member: str, cache: str, height: float, y_up: bool = True):
 
 
 def scene_fig9(cache, temperature=-2.0):
-    from .scene import _sphere
-    v, t, q = _sphere(1.0, 192)
+    from .scene import sphere_mesh
+    v, t, q = sphere_mesh(1.0, 192)
     return [_placed(v, t, q, name="sphere")], dict(voxel_size=2.2 / 128, radius=0.05, temperature=temperature,
                                                      snowfall=0.02), 1.5 * 3600
 
 
 def scene_fig10(cache):
     v, t, q = _scan_model("data/meshes/bunny00.off", cache, 0.8)
-    pv, pt, pq = _box(1.2, 1.2, 0.05)
+    pv, pt, pq = box_mesh(1.2, 1.2, 0.05)
     meshes = [_mesh("bunny", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.025), "plane")]
     return meshes, dict(voxel_size=1.2 / 128, radius=0.10, temperature=-5.0, snowfall=0.03), 3 * 3600
 
 
 def scene_fig11(cache):
     v, t, q = _scan_model("data/meshes/armadillo.off", cache, 0.2)
-    pv, pt, pq = _box(0.3, 0.3, 0.01)
+    pv, pt, pq = box_mesh(0.3, 0.3, 0.01)
     meshes = [_mesh("armadillo", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.005), "plane")]
     return meshes, dict(voxel_size=0.3 / 256, radius=0.02, temperature=-5.0, snowfall=0.004), 4 * 3600
 
@@ -87,18 +87,18 @@ BUILDINGS = (((-2.5, -2.0, 1.0), (2.0, 2.0, 2.0)), ((1.0, 2.0, 0.75), (2.0, 2.5,
 
 
 def scene_fig12(cache):
-    pv, pt, pq = _box(10.0, 10.0, 0.3)
+    pv, pt, pq = box_mesh(10.0, 10.0, 0.3)
     meshes = [_placed(pv, pt, pq, (0, 0, -0.15), "plane")]
     for i, (centre, size) in enumerate(BUILDINGS):
-        v, t, q = _box(*size)
+        v, t, q = box_mesh(*size)
         meshes.append(_placed(v, t, q, centre, f"building{i}"))
     return meshes, dict(voxel_size=10.0 / 128, radius=0.10, temperature=-3.0, snowfall=0.02, wind_speed=1.0,
                         wind_resolution=64), 4 * 3600
 
 
 def scene_tiny(cache):
-    pv, pt, pq = _box(0.6, 0.6, 0.1)
-    bv, bt, bq = _box(0.2, 0.2, 0.2)
+    pv, pt, pq = box_mesh(0.6, 0.6, 0.1)
+    bv, bt, bq = box_mesh(0.2, 0.2, 0.2)
     return ([_placed(pv, pt, pq, (0, 0, -0.05), "plane"), _placed(bv, bt, bq, (0, 0, 0.1), "box")],
             dict(voxel_size=0.03, radius=0.05, temperature=-5.0, snowfall=0.02, wind_speed=0.5,
                  wind_resolution=16), None)

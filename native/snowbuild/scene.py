@@ -24,6 +24,7 @@ Objects (at least one; names unique and non-empty):
       plane at z = 0, open, as a Blender ground plane), ``"box"`` (``size``: edge length or ``[x, y, z]``;
       default 1; centred on the origin) or ``"sphere"`` (``radius``, default 1, centred on the origin;
       ``segments`` around, default 48, with half as many rings).
+      Their meshes are public: :func:`plane_mesh`, :func:`box_mesh`, :func:`sphere_mesh`.
 * ``matrix`` (optional, default identity): the 4x4 object-to-world matrix, row-major as Blender's
   ``matrix_world`` prints (translation in the last column), finite, affine (last row ``0 0 0 1``) and not
   singular. World vertex = matrix @ (x, y, z, 1).
@@ -215,13 +216,19 @@ _OBJECT_KEYS = {
 }
 
 
-def _plane(sx: float, sy: float):
+# The scene file's primitives, public so that other scene builders (the benchmarks, scripts) make the
+# very same meshes. Each returns (vertices (n, 3) float, triangles (m, 3) int64, quads (k, 4) int64), in
+# metres, centred on the origin, faces wound outwards (the plane's upwards).
+
+def plane_mesh(sx: float, sy: float):
+    """An open @sx x @sy square in the XY plane at z = 0 (one quad): the "plane" primitive."""
     hx, hy = sx / 2, sy / 2
     v = np.array([[-hx, -hy, 0.0], [hx, -hy, 0.0], [hx, hy, 0.0], [-hx, hy, 0.0]])
     return v, np.zeros((0, 3), np.int64), np.array([[0, 1, 2, 3]], np.int64)
 
 
-def _box(sx: float, sy: float, sz: float):
+def box_mesh(sx: float, sy: float, sz: float):
+    """A closed @sx x @sy x @sz box (eight vertices, six quads): the "box" primitive."""
     h = np.array([sx, sy, sz]) / 2
     v = np.array([[h[0] if i & 1 else -h[0], h[1] if i & 2 else -h[1], h[2] if i & 4 else -h[2]]
                   for i in range(8)])
@@ -229,7 +236,9 @@ def _box(sx: float, sy: float, sz: float):
     return v, np.zeros((0, 3), np.int64), q
 
 
-def _sphere(radius: float, segments: int):
+def sphere_mesh(radius: float, segments: int):
+    """A closed UV sphere of @radius, @segments around and half as many rings (triangle fans at the
+    poles, quads between): the "sphere" primitive."""
     rings = max(2, segments // 2)
     theta = np.pi * np.arange(1, rings) / rings
     phi = 2 * np.pi * np.arange(segments) / segments
@@ -388,16 +397,16 @@ def _load_object(index: int, obj: Any, base_dir: str, where_file: str, names: se
         return SceneObject(name, v, t, q, matrix, path)
     if prim == "plane":
         sx, sy = _sizes(where, obj.get("size", 2.0), 2)
-        v, t, q = _plane(sx, sy)
+        v, t, q = plane_mesh(sx, sy)
     elif prim == "box":
         sx, sy, sz = _sizes(where, obj.get("size", 1.0), 3)
-        v, t, q = _box(sx, sy, sz)
+        v, t, q = box_mesh(sx, sy, sz)
     else:
         r = _positive(where, "radius", obj.get("radius", 1.0))
         seg = obj.get("segments", 48)
         if isinstance(seg, bool) or not isinstance(seg, int) or not 8 <= seg <= 4096:
             raise ValueError(f"{where}: 'segments' must be a whole number on [8, 4096], got {seg!r}")
-        v, t, q = _sphere(r, seg)
+        v, t, q = sphere_mesh(r, seg)
     return SceneObject(name, v, t, q, matrix, f"primitive:{prim}")
 
 

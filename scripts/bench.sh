@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Set everything up, then time the paper's four scenes stage by stage (see native/snowbuild/bench.py).
+# Set everything up, then time the paper's four scenes stage by stage (see bench/bench.py, the benchmark tool
+# outside the shipped package).
 # Writes out/bench/bench.md, bench.json and a depth picture per scene. Extra arguments go to the harness,
 # e.g. scripts/bench.sh --scenes fig9,fig12 --frames 10 --no-speedup
 # Then the fidelity scenes (tests/fidelity.py) for the default deposit rule and the paper's: their table in
@@ -11,7 +12,7 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${SNOWBUILD_BUILD_DIR:-$repo/build}"
 "$repo/scripts/setup.sh"
 cd "$repo"
-PYTHONPATH="$build/python${PYTHONPATH:+:$PYTHONPATH}" /usr/bin/python3 -m snowbuild.bench --out "$repo/out/bench" "$@"
+PYTHONPATH="$build/python${PYTHONPATH:+:$PYTHONPATH}" /usr/bin/python3 "$repo/bench/bench.py" --out "$repo/out/bench" "$@"
 fidelity() {  # python folder, name
   PYTHONPATH="$1:$repo/tests" /usr/bin/python3 "$repo/tests/fidelity.py" --rule "<default>" --rule package_sphere \
     --pictures "$repo/out/bench/$2" > "$repo/out/bench/$2.md"

@@ -3,14 +3,14 @@
     blender --background --factory-startup --python scripts/peer_real_snow.py -- \
         --out DIR --scene bunny|slab [--frames N] [--height H] [--spacing S] [--margin M] [--only real|ours]
 
-(``snowbuild.peer.run`` starts this for every scene; PYTHONPATH must hold the build's python directory,
+(``bench/peer.py``'s ``run`` starts this for every scene; PYTHONPATH must hold the build's python directory,
 or the script finds ``<repo>/build/python`` itself.)
 
 Scenes, built from Python geometry so both tools get the very same meshes (plain Blender mesh objects,
 world-space vertices, identity matrices):
 
-* ``bunny``: ``snowbuild.bench.scene_fig10``'s geometry (CGAL's bunny, 0.8 m high, on a 1.2 x 1.2 x 0.05 m
-  plate, from ``bench._scan_model`` and ``scene.box_mesh``) and its settings (voxel 1.2/128 m, r = 0.10 m,
+* ``bunny``: ``bench/bench.py``'s ``scene_fig10`` geometry (CGAL's bunny, 0.8 m high, on a 1.2 x 1.2 x 0.05 m
+  plate, from ``bench.scan_model`` and ``snowbuild.scene.box_mesh``) and its settings (voxel 1.2/128 m, r = 0.10 m,
   -5 degC, the benchmark's snowfall per frame), 25 frames as the benchmark runs it.
 * ``slab``: ``tests/test_buildup.py::test_sheltered_ground_under_a_slab_gets_almost_no_snow``: a 2.8 x
   2.8 x 0.2 m ground slab (top at z = 0), four 0.1 x 0.1 x 0.5 m legs at (+-0.6, +-0.6) and a 1.5 x 1.5 x
@@ -86,9 +86,12 @@ REPO = os.path.dirname(HERE)
 for _path in (os.path.join(REPO, "build", "python"), os.path.join(REPO, "addon")):
     if os.path.isdir(_path) and _path not in sys.path:
         sys.path.append(_path)  # after PYTHONPATH: a build dir given there wins
+# The benchmark tool (bench/bench.py, outside the shipped package) gives the bunny scene's geometry and
+# settings; its modules import as top-level modules from bench/ itself.
+sys.path.insert(0, os.path.join(REPO, "bench"))
 
+import bench  # noqa: E402
 import snowbuild  # noqa: E402
-from snowbuild import bench  # noqa: E402
 from snowbuild.analysis import snow_depth_map  # noqa: E402
 from snowbuild.scene import box_mesh  # noqa: E402
 
@@ -121,7 +124,7 @@ def scene_slab(_cache):
 
 
 def scene_bunny(cache):
-    v, t, q = bench._scan_model("data/meshes/bunny00.off", cache, 0.8)
+    v, t, q = bench.scan_model("data/meshes/bunny00.off", cache, 0.8)
     pv, pt, pq = box_mesh(1.2, 1.2, 0.05)
     parts = [("bunny", (v, t, q)), ("plane", (pv + [0.0, 0.0, -0.025], pt, pq))]
     _, settings, _ = bench.scene_fig10(cache)  # the benchmark's own settings (the same geometry as above)

@@ -1,16 +1,22 @@
-"""The benchmark harness runs (on a tiny scene); its timings are reported, never asserted."""
+"""The benchmark harness (bench/bench.py) runs (on a tiny scene); its timings are reported, never asserted."""
 
 import json
 import os
 import subprocess
 import sys
 
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BENCH = os.path.join(REPO, "bench", "bench.py")
+
+
+def _bench(*args, timeout):
+    return subprocess.run([sys.executable, BENCH, *args], capture_output=True, text=True, timeout=timeout)
+
 
 def test_harness_writes_its_table_json_and_pictures(tmp_path):
     out = tmp_path / "bench"
-    proc = subprocess.run([sys.executable, "-m", "snowbuild.bench", "--out", str(out), "--scenes", "tiny",
-                           "--frames", "2", "--scaling", "24,48", "--scaling-frames", "1", "--no-micro",
-                           "--no-peer"], capture_output=True, text=True, timeout=300)
+    proc = _bench("--out", str(out), "--scenes", "tiny", "--frames", "2", "--scaling", "24,48",
+                  "--scaling-frames", "1", "--no-micro", "--no-peer", timeout=300)
     assert proc.returncode == 0, proc.stderr
     report = json.loads((out / "bench.json").read_text())
     records = report["scenes"]
@@ -31,6 +37,6 @@ def test_harness_writes_its_table_json_and_pictures(tmp_path):
 
 
 def test_unknown_scene_is_an_error(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "snowbuild.bench", "--out", str(tmp_path), "--scenes", "nope"],
-                          capture_output=True, text=True, timeout=60)
+    proc = _bench("--out", str(tmp_path), "--scenes", "nope", timeout=60)
     assert proc.returncode == 2 and "unknown scene 'nope'" in proc.stderr
+

@@ -1,7 +1,7 @@
 # Google Benchmark micro-benchmarks of the engine's inner operations: one deposit, the masked
 # re-initialization after a full buffer, a closest-point projection, package steps, the deposit-site test.
 # Built by default (SNOWBUILD_BENCHMARKS) so they cannot rot; ctest only checks that they run, never how
-# fast (timings: python3 -m snowbuild.microbench).
+# fast (timings: python3 bench/microbench.py, or scripts/bench.sh).
 find_package(benchmark REQUIRED)
 
 add_executable(snow_micro_bench bench_inner.cc)

@@ -10,7 +10,7 @@
 //
 // All use real (wall) time, so rate counters agree with the time column and the re-initialization's TBB
 // workers count; on a busy machine that includes preemption, so compare medians of repetitions.
-// Timings live here (and in snowbuild.microbench), never in pass/fail tests: ctest only checks that the
+// Timings live here (and in bench/microbench.py), never in pass/fail tests: ctest only checks that the
 // benchmarks run and pass their own untimed sanity checks (micro_benchmarks_run).
 
 #include "Deposit.h"

@@ -1,7 +1,12 @@
 """The benchmark harness: the paper's four scenes (its Table 2 settings) timed stage by stage.
 
-    python3 -m snowbuild.bench --out out/bench [--scenes fig9,fig12] [--frames 25] [--no-speedup]
-                               [--scaling 64,128,256,512 | --no-scaling] [--no-micro] [--no-peer]
+    python3 bench/bench.py --out out/bench [--scenes fig9,fig12] [--frames 25] [--no-speedup]
+                           [--scaling 64,128,256,512 | --no-scaling] [--no-micro] [--no-peer]
+
+(PYTHONPATH holding the build's python directory, as scripts/bench.sh sets it.) The benchmark tool lives
+outside the shipped package: bench/'s modules import each other as top-level modules (``microbench``,
+``peer``), which works because a script's own directory comes first on sys.path; other code that imports
+them puts bench/ itself on sys.path.
 
 Four parts, each written into bench.md (Markdown) and bench.json:
 
@@ -9,8 +14,8 @@ Four parts, each written into bench.md (Markdown) and bench.json:
   all threads and, for the speed-up ratio, again on one; a top-down snow-depth picture per scene;
 * scaling: the bunny scene at several resolutions (same packages, same snowfall), time per deposit and
   per frame, and how much of the band each re-initialization touches;
-* the Google Benchmark micro-benchmarks of the inner operations (snowbuild.microbench);
-* the peer: Blender's Real Snow beside ours on the bunny and a slab on legs (snowbuild.peer).
+* the Google Benchmark micro-benchmarks of the inner operations (bench/microbench.py);
+* the peer: Blender's Real Snow beside ours on the bunny and a slab on legs (bench/peer.py).
 
 Timings live here, never in pass/fail tests.
 """
@@ -29,24 +34,24 @@ import time
 
 import numpy as np
 
-from . import _core
-from .analysis import snow_depth_map
-from .images import write_depth_png
-from .meshio import read_mesh
-from .scene import box_mesh
+import snowbuild
+from snowbuild.analysis import snow_depth_map
+from snowbuild.images import write_depth_png
+from snowbuild.meshio import read_mesh
+from snowbuild.scene import box_mesh, sphere_mesh
 
 CGAL_DATA = "/usr/share/doc/libcgal-dev/data.tar.gz"  # Debian's libcgal-demo: real scanned meshes
 
 
 def _mesh(name, verts, tris=None, quads=None):
-    return _core.Mesh(name, np.asarray(verts, float), tris, quads)
+    return snowbuild.Mesh(name, np.asarray(verts, float), tris, quads)
 
 
 def _placed(v, t, q, centre=(0.0, 0.0, 0.0), name="box"):
     return _mesh(name, v + np.asarray(centre), t if len(t) else None, q if len(q) else None)
 
 
-def _scan_model(member: str, cache: str, height: float, y_up: bool = True):
+def scan_model(member: str, cache: str, height: float, y_up: bool = True):
     """A mesh from CGAL's data set, Z up, scaled to @height, standing on z = 0 centred on the origin."""
     path = os.path.join(cache, os.path.basename(member))
     if not os.path.exists(path):
@@ -63,21 +68,20 @@ def _scan_model(member: str, cache: str, height: float, y_up: bool = True):
 
 
 def scene_fig9(cache, temperature=-2.0):
-    from .scene import sphere_mesh
     v, t, q = sphere_mesh(1.0, 192)
     return [_placed(v, t, q, name="sphere")], dict(voxel_size=2.2 / 128, radius=0.05, temperature=temperature,
                                                      snowfall=0.02), 1.5 * 3600
 
 
 def scene_fig10(cache):
-    v, t, q = _scan_model("data/meshes/bunny00.off", cache, 0.8)
+    v, t, q = scan_model("data/meshes/bunny00.off", cache, 0.8)
     pv, pt, pq = box_mesh(1.2, 1.2, 0.05)
     meshes = [_mesh("bunny", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.025), "plane")]
     return meshes, dict(voxel_size=1.2 / 128, radius=0.10, temperature=-5.0, snowfall=0.03), 3 * 3600
 
 
 def scene_fig11(cache):
-    v, t, q = _scan_model("data/meshes/armadillo.off", cache, 0.2)
+    v, t, q = scan_model("data/meshes/armadillo.off", cache, 0.2)
     pv, pt, pq = box_mesh(0.3, 0.3, 0.01)
     meshes = [_mesh("armadillo", v, t if len(t) else None, q if len(q) else None), _placed(pv, pt, pq, (0, 0, -0.005), "plane")]
     return meshes, dict(voxel_size=0.3 / 256, radius=0.02, temperature=-5.0, snowfall=0.004), 4 * 3600
@@ -115,17 +119,17 @@ def run_scene(name: str, frames: int, threads: int, out: str, cache: str, resolu
     meshes, values, paper_seconds = SCENES[name](cache)
     if resolution:
         values["voxel_size"] *= 128.0 / resolution
-    _core.set_thread_count(threads)
-    settings = _core.BuildupSettings()
+    snowbuild.set_thread_count(threads)
+    settings = snowbuild.BuildupSettings()
     for key, value in values.items():
         if key != "voxel_size":
             setattr(settings, key, value)
     dx = values["voxel_size"]
     times = dict.fromkeys(STAGES, 0.0)
     start = time.perf_counter()
-    solid = _core.scan_convert(meshes, dx, half_width=_core.required_half_width(settings.radius, dx))
+    solid = snowbuild.scan_convert(meshes, dx, half_width=snowbuild.required_half_width(settings.radius, dx))
     times["scan"] = time.perf_counter() - start
-    sim = _core.Simulation(solid, settings)
+    sim = snowbuild.Simulation(solid, settings)
     deposits = batches = reinit_voxels = 0
     frame_seconds = []
     for _ in range(frames):
@@ -143,7 +147,7 @@ def run_scene(name: str, frames: int, threads: int, out: str, cache: str, resolu
     verts, _ = snow.to_mesh(adaptivity=0.0)
     times["mesh"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _core.write_vdb(os.path.join(out, f"{name}.vdb"), [sim.surface, sim.solid, snow], {"frame": frames})
+    snowbuild.write_vdb(os.path.join(out, f"{name}.vdb"), [sim.surface, sim.solid, snow], {"frame": frames})
     times["write"] = time.perf_counter() - t0
     total = time.perf_counter() - start
     (lo, hi) = solid.bounds()
@@ -170,7 +174,7 @@ def run_scene(name: str, frames: int, threads: int, out: str, cache: str, resolu
 
 
 def _child(name, frames, threads, out, cache, resolution=0) -> dict:
-    cmd = [sys.executable, "-m", "snowbuild.bench", "--child", name, "--frames", str(frames),
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", name, "--frames", str(frames),
            "--threads", str(threads), "--out", out, "--cache", cache, "--resolution", str(resolution)]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -206,7 +210,7 @@ def scaling_table(records: list[dict]) -> str:
 
 
 def _micro(out: str, binary: str | None) -> tuple[list[dict], str]:
-    from . import microbench
+    import microbench  # a sibling module (bench/ is on sys.path)
     try:
         records = microbench.run(binary or microbench.default_binary(), out)
     except RuntimeError as e:
@@ -215,7 +219,7 @@ def _micro(out: str, binary: str | None) -> tuple[list[dict], str]:
 
 
 def _peer(out: str, blender: str) -> tuple[list[dict], str]:
-    from . import peer
+    import peer  # a sibling module (bench/ is on sys.path)
     try:
         records = peer.run(os.path.join(out, "peer"), blender=blender)
     except RuntimeError as e:
@@ -224,7 +228,7 @@ def _peer(out: str, blender: str) -> tuple[list[dict], str]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="snowbuild.bench", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="bench/bench.py", description=__doc__.split("\n")[0])
     p.add_argument("--out", default="out/bench")
     p.add_argument("--scenes", default="fig9,fig10,fig11,fig12")
     p.add_argument("--frames", type=int, default=25)

@@ -1,6 +1,6 @@
 """The peer benchmark: Blender's bundled "Real Snow" add-on beside Snow Buildup, scene by scene.
 
-    python3 -m snowbuild.peer --out out/peer [--scenes bunny,slab] [--blender blender] [SCRIPT OPTIONS]
+    python3 bench/peer.py --out out/peer [--scenes bunny,slab] [--blender blender] [SCRIPT OPTIONS]
 
 (other options, e.g. ``--margin 0.15`` or ``--spacing 0.01``, are handed to the Blender script.)
 
@@ -21,6 +21,7 @@ pass/fail tests.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -28,36 +29,21 @@ import sys
 import time
 
 SCENES = ("bunny", "slab")
-SCRIPT = os.path.join("scripts", "peer_real_snow.py")
-_HERE = os.path.dirname(os.path.abspath(__file__))
+# This file lives in <repo>/bench, so the Blender side is found beside it in the source tree.
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(REPO, "scripts", "peer_real_snow.py")
 
 
-def _repo_root() -> str:
-    """The source tree holding scripts/peer_real_snow.py: $SNOWBUILD_REPO, a parent of this file (the
-    source copy, native/snowbuild), or the source directory of the CMake build this copy is in."""
-    candidates = [os.environ.get("SNOWBUILD_REPO", "")]
-    path = _HERE
-    for _ in range(4):
-        candidates.append(path)
-        cache = os.path.join(path, "CMakeCache.txt")
-        if os.path.isfile(cache):
-            with open(cache, encoding="utf-8", errors="replace") as f:
-                for line in f:
-                    if line.startswith("CMAKE_HOME_DIRECTORY:"):
-                        candidates.append(line.split("=", 1)[1].strip())
-        path = os.path.dirname(path)
-    for root in candidates:
-        if root and os.path.isfile(os.path.join(root, SCRIPT)):
-            return root
-    raise RuntimeError(f"cannot find {SCRIPT} from {_HERE}; set SNOWBUILD_REPO to the source tree")
-
-
-def _python_dir(repo: str) -> str:
-    """The directory holding the built snowbuild package (with its compiled _core)."""
-    parent = os.path.dirname(_HERE)
-    if any(name.startswith("_core.") and name.endswith((".so", ".pyd")) for name in os.listdir(_HERE)):
-        return parent  # this copy is the built package
-    build = os.environ.get("SNOWBUILD_BUILD_DIR") or os.path.join(repo, "build")
+def _python_dir() -> str:
+    """The directory holding the built snowbuild package (with its compiled _core): the one this Python
+    would import (found without importing it, as PYTHONPATH gives it), else $SNOWBUILD_BUILD_DIR/python or
+    <repo>/build/python."""
+    spec = importlib.util.find_spec("snowbuild")
+    if spec is not None and spec.origin:
+        package = os.path.dirname(spec.origin)
+        if any(name.startswith("_core.") and name.endswith((".so", ".pyd")) for name in os.listdir(package)):
+            return os.path.dirname(package)
+    build = os.environ.get("SNOWBUILD_BUILD_DIR") or os.path.join(REPO, "build")
     return os.path.join(build, "python")
 
 
@@ -69,9 +55,8 @@ def run_scene(out_dir: str, scene: str, blender: str = "blender", python_dir: st
               script: str | None = None, extra_args: tuple[str, ...] = (), timeout: float | None = None) -> dict:
     """Run one scene in a new Blender and return its record (peer_<scene>.json plus the Blender run's
     own wall time as ``blender_seconds``). RuntimeError with Blender's output tail when it fails."""
-    repo = _repo_root() if script is None or python_dir is None else None
-    script = script or os.path.join(repo, SCRIPT)
-    python_dir = python_dir or _python_dir(repo)
+    script = script or SCRIPT
+    python_dir = python_dir or _python_dir()
     out_dir = os.path.abspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     result_path = os.path.join(out_dir, f"peer_{scene}.json")
@@ -165,7 +150,7 @@ def table(records: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="snowbuild.peer", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="bench/peer.py", description=__doc__.split("\n")[0])
     p.add_argument("--out", default="out/peer")
     p.add_argument("--scenes", default=",".join(SCENES))
     p.add_argument("--blender", default=os.environ.get("BLENDER", "blender"))
@@ -176,7 +161,7 @@ def main(argv=None) -> int:
         records = run(out, [s for s in args.scenes.split(",") if s], args.blender, args.python_dir,
                       extra_args=tuple(extra))
     except (RuntimeError, ValueError) as error:
-        print(f"snowbuild.peer: error: {error}", file=sys.stderr)
+        print(f"peer: error: {error}", file=sys.stderr)
         return 1
     text = table(records)
     with open(os.path.join(out, "peer.md"), "w", encoding="utf-8") as f:

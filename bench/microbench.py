@@ -1,6 +1,6 @@
 """The engine's micro-benchmarks (native/bench, Google Benchmark) run and summarized from Python.
 
-    python3 -m snowbuild.microbench --out out/micro [--binary build/native/bench/snow_micro_bench]
+    python3 bench/microbench.py --out out/micro [--binary build/native/bench/snow_micro_bench]
 
 ``run()`` runs the ``snow_micro_bench`` binary with repetitions, keeps the median of each benchmark and
 returns one record per benchmark; ``table()`` turns the records into a Markdown table. The binary's own
@@ -11,6 +11,7 @@ numpy, no bpy, and the native module is not used.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -28,13 +29,23 @@ _STANDARD_KEYS = {
 _TO_MICROSECONDS = {"ns": 1e-3, "us": 1.0, "ms": 1e3, "s": 1e6}
 
 
+def _importable_build() -> list[Path]:
+    """The build tree of the snowbuild package on sys.path (<build>/python/snowbuild), if there is one:
+    the binary of the same build as the engine being benchmarked. Found without importing it."""
+    spec = importlib.util.find_spec("snowbuild")
+    if spec is None or not spec.origin:
+        return []
+    return [Path(spec.origin).resolve().parents[2]]
+
+
 def default_binary() -> str:
-    """Where the build puts the binary: $SNOWBUILD_BUILD_DIR, this module's build tree, or <repo>/build."""
-    here = Path(__file__).resolve().parents[2]  # <build> for build/python/snowbuild, <repo> for native/snowbuild
+    """Where the build puts the binary: $SNOWBUILD_BUILD_DIR, the build of the importable snowbuild, or
+    <repo>/build (the repository holding this bench/ directory)."""
+    repo = Path(__file__).resolve().parents[1]
     candidates = []
     if os.environ.get("SNOWBUILD_BUILD_DIR"):
         candidates.append(Path(os.environ["SNOWBUILD_BUILD_DIR"]))
-    candidates += [here, here / "build"]
+    candidates += _importable_build() + [repo / "build"]
     paths = [c / "native" / "bench" / BINARY_NAME for c in candidates]
     return str(next((p for p in paths if p.is_file()), paths[-1]))
 
@@ -140,7 +151,7 @@ def table(records: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: run the benchmarks, write micro.json and micro.md to --out, print the table."""
-    ap = argparse.ArgumentParser(prog="python3 -m snowbuild.microbench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="bench/microbench.py", description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="directory for micro.json and micro.md")
     ap.add_argument("--binary", default=None, help=f"path of {BINARY_NAME} (default: the build tree's)")
     ap.add_argument("--repetitions", type=int, default=3, help="runs per benchmark; the median is kept")

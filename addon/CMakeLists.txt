@@ -10,7 +10,9 @@ add_custom_command(
   COMMAND ${CMAKE_COMMAND} -E copy_directory "${SNOWBUILD_PYTHON_DIR}/snowbuild" "${_stage}/snow_buildup/snowbuild"
   COMMAND ${CMAKE_COMMAND} -E rm -rf "${_stage}/snow_buildup/__pycache__" "${_stage}/snow_buildup/snowbuild/__pycache__"
   COMMAND ${CMAKE_COMMAND} -E chdir "${_stage}" ${CMAKE_COMMAND} -E tar cf "${_zip}" --format=zip snow_buildup
-  DEPENDS ${ADDON_SOURCES} snowbuild_python
+  # The package's files and the compiled module, not only the snowbuild_python target: a target gives
+  # only an order, so the zip would keep a stale copy of the package.
+  DEPENDS ${ADDON_SOURCES} ${SNOWBUILD_PY_FILES} _core snowbuild_python
   COMMENT "Packing the Blender add-on ${_zip}"
 )
 add_custom_target(addon_zip ALL DEPENDS "${_zip}")

@@ -57,6 +57,24 @@ endforeach()
 file(WRITE "${SNOWBUILD_PYTHON_DIR}/snowbuild/py.typed" "")
 add_custom_target(snowbuild_python ALL DEPENDS ${_copied} _core)
 
+# The package directory holds only copies of today's sources: a module since removed or moved out of
+# native/snowbuild (as the benchmarks were, to bench/) must not linger there, importable, and ship in the
+# add-on zip. The glob above re-runs this configure step whenever the set of sources changes.
+file(GLOB _present "${SNOWBUILD_PYTHON_DIR}/snowbuild/*.py" "${SNOWBUILD_PYTHON_DIR}/snowbuild/*.pyi")
+foreach(dst ${_present})
+  if(NOT dst IN_LIST _copied)
+    get_filename_component(stem "${dst}" NAME_WE)
+    file(GLOB _cached "${SNOWBUILD_PYTHON_DIR}/snowbuild/__pycache__/${stem}.*.pyc")
+    message(STATUS "snowbuild: removing ${dst}, no longer a source")
+    file(REMOVE "${dst}" ${_cached})
+  endif()
+endforeach()
+# For the add-on zip (addon/CMakeLists.txt): the file list, rewritten only when it changes, so that adding
+# or removing a module re-packs the zip; and the copies themselves, so that editing one does.
+string(REPLACE ";" "\n" _listing "${_copied}")
+file(CONFIGURE OUTPUT "${CMAKE_CURRENT_BINARY_DIR}/snowbuild_files.txt" CONTENT "${_listing}\n" @ONLY)
+set(SNOWBUILD_PY_FILES "${CMAKE_CURRENT_BINARY_DIR}/snowbuild_files.txt" ${_copied} PARENT_SCOPE)
+
 if(SNOWBUILD_TESTS)
   add_subdirectory(tests)
 endif()

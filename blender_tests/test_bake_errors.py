@@ -72,7 +72,7 @@ def test_cache_of_other_settings_is_refused_not_overwritten():
     print(f"     panel: {cache.frame_range_text(info)}, mismatch: {info.mismatch}")
     check("temperature: -5.0 in the cache, -12.0 now" in info.mismatch, info.mismatch)
     _support.expect_operator_error(lambda: bpy.ops.snow_buildup.accumulate(resume=True),
-                                   "holds a bake with other settings", "temperature", "Free it")
+                                   "baked with different settings", "temperature", "Free it")
     check(sorted(os.listdir(CACHE)) == files, "the cache was changed")
 
 

@@ -95,7 +95,7 @@ def test_resume_refuses_moved_geometry():
     _support.configure(STOPPED, voxel_size=DX, frame_end=FRAMES + 1)  # one more frame to bake
     bpy.data.objects["Sphere"].location.x += 0.2
     _support.expect_operator_error(lambda: bpy.ops.snow_buildup.accumulate(resume=True), "different scene",
-                                   "free this cache")
+                                   "Free it")  # refused before the worker starts
     check(native.submodule("bake").cached_frames(STOPPED) == FRAMES, "the cache changed")
 
 

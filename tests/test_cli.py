@@ -184,6 +184,22 @@ def test_other_settings_are_refused_in_a_used_directory(straight, tmp_path):
     assert proc.returncode == 2 and "of a different scene (the geometry changed)" in proc.stderr
 
 
+def test_inspect_gives_the_answer_bake_acts_on(tmp_path):
+    """bake.inspect is the one reading of a cache: the add-on's panel shows it, Bake refuses on it."""
+    out = tmp_path / "cache"
+    scene = sc.load_scene(SCENE)
+    assert bake.inspect(out, scene.settings).empty
+    assert snowbuild_cmd("run", SCENE, "--out", out, "--frames", "1").returncode == 0
+    state = bake.inspect(out, dict(scene.settings, frames=3), scene.digest())
+    assert (state.last_frame, state.wanted, state.mismatch, state.resumable) == (1, 3, "", True)
+    other = bake.inspect(out, dict(scene.settings, seed=7))
+    assert not other.resumable and "seed: 1 in the cache, 7 now" in other.mismatch
+    moved = bake.inspect(out, dict(scene.settings, frames=3), "another digest")
+    assert not moved.resumable and "of a different scene (the geometry changed)" in moved.mismatch
+    with pytest.raises(bake.CacheMismatch, match="of a different scene"):
+        bake.Bake(scene.meshes(), dict(scene.settings, frames=3), out, digest="another digest").run()
+
+
 def test_free_removes_only_its_own_files(straight, tmp_path):
     out = tmp_path / "cache"
     assert snowbuild_cmd("run", SCENE, "--out", out, "--frames", "1").returncode == 0

@@ -76,7 +76,8 @@ def frame0_filepath(scene):
 # ---- cache state ---------------------------------------------------------------------------------------
 
 def cache_info(scene):
-    """cache.CacheInfo of this scene's cache for its current settings."""
+    """snowbuild.bake.CacheState of this scene's cache for its current settings (the geometry is compared
+    when a bake starts, once the objects are exported)."""
     return cache.inspect(cache_directory(scene), bake_settings(scene))
 
 
@@ -120,9 +121,9 @@ def prepare(context, resume=False):
     exported = mesh_export.export_objects(bake_objects(context, resume), context.evaluated_depsgraph_get(),
                                           close_open=CLOSE_OPEN_VOXELS * settings["voxel_size"])
     cache.check_writable(directory)
-    info = cache.inspect(directory, settings)
+    info = cache.inspect(directory, settings, exported.digest)
     if info.mismatch:
-        raise ValueError(f"the cache {directory} holds a bake with other settings ({info.mismatch}); Free it "
+        raise ValueError(f"the cache {info.mismatch}; Free it "
                          f"or choose another Cache directory")
     job = bake_job.BakeJob(exported.meshes, settings, directory, exported.digest)
     _remember_objects(scene, exported.objects)

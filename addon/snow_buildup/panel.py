@@ -76,8 +76,7 @@ def _draw_bake_buttons(layout, scene):
     else:
         row.operator("snow_buildup.free", text="Free", icon="TRASH")
     if info.mismatch:
-        _wrapped_label(layout, f"The cache holds a bake with other settings ({info.mismatch}). Free it or "
-                       "choose another directory.", icon="ERROR")
+        _wrapped_label(layout, f"{info.mismatch}. Free it or choose another directory.", icon="ERROR")
     elif not info.empty:
         p = baking.props(scene)
         names = ", ".join(item.object.name for item in p.objects if item.object is not None)

@@ -32,7 +32,7 @@ import os
 import re
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Optional, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 
 from . import _core
 from .scene import Scene, buildup_settings, validate_settings
@@ -41,11 +41,13 @@ __all__ = [
     "Bake",
     "BakeResult",
     "CacheMismatch",
+    "CacheState",
     "Progress",
     "band_half_width",
     "cached_frames",
     "frame_path",
     "free",
+    "inspect",
 ]
 
 FORMAT = "snowbuild-frame"
@@ -149,7 +151,7 @@ def _cached(directory: str) -> tuple[int, dict[int, dict[str, Any]]]:
     frames: dict[int, dict[str, Any]] = {}
     try:
         names = os.listdir(directory)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # holds no frames; writing there says why it cannot
         return -1, frames
     for name in names:
         m = _OWN_FILE.match(name)
@@ -198,6 +200,52 @@ def _differences(cached: Mapping[str, Any], now: Mapping[str, Any]) -> str:
         if a != b:
             parts.append(f"{key}: {a!r} in the cache, {b!r} now")
     return "; ".join(parts)
+
+
+def _mismatch(directory: str, frames: Mapping[int, Mapping[str, Any]], settings: Mapping[str, Any],
+              digest: Optional[str]) -> str:
+    """Why frames cached in `directory` cannot be continued by a bake of `settings` (and of the geometry
+    `digest`, when given); "" when they can."""
+    want = _compared(settings)
+    for n in sorted(frames):
+        data = frames[n]
+        got = _compared(data.get("settings", {}))
+        if got != want:
+            return f"{directory} holds frame {n} baked with different settings ({_differences(got, want)})"
+        if digest is not None and data.get("scene_digest") != digest:
+            return f"{directory} holds frame {n} of a different scene (the geometry changed)"
+    return ""
+
+
+class CacheState(NamedTuple):
+    """What a cache directory holds for one bake (see inspect())."""
+
+    last_frame: int  #: frames 0..last_frame are complete; -1 when the directory holds none
+    wanted: int  #: the last frame the settings ask for
+    mismatch: str  #: "" or why the cached frames are not this bake's (other settings, other geometry)
+
+    @property
+    def empty(self) -> bool:
+        return self.last_frame < 0
+
+    @property
+    def complete(self) -> bool:
+        return self.last_frame >= self.wanted and not self.mismatch
+
+    @property
+    def resumable(self) -> bool:
+        return 0 <= self.last_frame < self.wanted and not self.mismatch
+
+
+def inspect(directory: str | os.PathLike, settings: Mapping[str, Any], digest: Optional[str] = None) -> CacheState:
+    """What `directory` holds and whether a Bake with `settings` (validated, defaults filled in as Bake
+    does) can continue it: the one answer the command line, the Python API and the add-on's panel share.
+    With `digest` (snowbuild.scene.geometry_digest of the objects) the geometry is compared too, as
+    Bake.run() does; without it only the settings are (a caller that has not exported the objects)."""
+    directory = os.fspath(directory)
+    settings = validate_settings(settings, "settings")
+    k, frames = _cached(directory)
+    return CacheState(k, int(settings["frames"]), _mismatch(directory, frames, settings, digest))
 
 
 class Bake:
@@ -251,18 +299,9 @@ class Bake:
 
     def _check_cache(self) -> tuple[int, dict[int, dict[str, Any]]]:
         k, frames = _cached(self.directory)
-        want = _compared(self.settings)
-        for n in sorted(frames):
-            data = frames[n]
-            got = _compared(data.get("settings", {}))
-            if got != want:
-                raise CacheMismatch(
-                    f"{self.directory} holds frame {n} baked with different settings ({_differences(got, want)}); "
-                    f"bake into a new directory or free this cache first")
-            if data.get("scene_digest") != self.digest:
-                raise CacheMismatch(
-                    f"{self.directory} holds frame {n} of a different scene (the geometry changed); bake into a "
-                    f"new directory or free this cache first")
+        mismatch = _mismatch(self.directory, frames, self.settings, self.digest)
+        if mismatch:
+            raise CacheMismatch(f"{mismatch}; bake into a new directory or free this cache first")
         return k, frames
 
     def _write_frame(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> None:

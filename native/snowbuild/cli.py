@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import threading
 from typing import Any, Optional, Sequence
@@ -134,6 +135,11 @@ def _run(args: argparse.Namespace) -> int:
     if args.threads is not None and args.threads < 0:
         raise UserError(f"--threads must be >= 0 (0 = all cores), got {args.threads}")
     interrupter = _core.Interrupter()
+    # Python turns SIGINT into KeyboardInterrupt only if it was not ignored when the process started, and
+    # a command started in the background by a non-interactive shell (`snowbuild run ... &`, a CI job)
+    # inherits it ignored: `kill -INT` then did nothing and the bake ran to the end.
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     job = _bake.Bake.from_scene(sc, args.out, interrupter=interrupter, threads=args.threads,
                                 progress=lambda p: _print_progress(p))
     outcome: dict[str, Any] = {}

@@ -251,3 +251,18 @@ def test_figure12_wind_makes_the_snow_on_the_ground_non_uniform():
     # which catches what the wind would have carried there).
     assert windy - still > 0.5  # measured 1.70 against 0.84
     assert all(wind > s for wind, s in zip(ratios[1.0], ratios[0.0]))
+
+
+def test_wind_domain_follows_the_solid_not_the_snow():
+    """The Python WindField is the one a Simulation solves: its domain is built round phi_S, and the
+    snow (phi_D) only decides which cells are solid. (It used to take the box of whatever grid it was
+    given, so a field made from a snowed-on surface lay elsewhere than the simulation's.)"""
+    ground = slab((-0.5, -0.5, -0.2), (0.5, 0.5, 0.0), "ground")
+    solid = snowbuild.scan_convert([ground], 0.05, half_width=snowbuild.required_half_width(0.05, 0.05))
+    s = settings(radius=0.05, snowfall=0.2, wind_speed=1.0, wind_resolution=16)
+    sim = snowbuild.Simulation(solid, s)
+    sim.run_frame()
+    assert sim.surface.bounds()[1][2] > solid.bounds()[1][2] + 0.1  # the snow raised the scene's top
+    bare, snowed = snowbuild.WindField(solid, s), snowbuild.WindField(solid, s, surface=sim.surface)
+    assert (snowed.origin, snowed.dims, snowed.cell_size) == (bare.origin, bare.dims, bare.cell_size)
+    assert snowed.solve()["solid_cells"] > bare.solve()["solid_cells"]

@@ -442,13 +442,13 @@ PYBIND11_MODULE(_core, m)
     m.def("set_thread_count", &snow::setThreadCount, py::arg("n"));
 
     py::class_<snow::WindField, std::shared_ptr<snow::WindField>>(m, "WindField")
-        .def(py::init([](const FloatGrid& surface, const snow::BuildupSettings& s) {
-            const openvdb::CoordBBox box = surface.evalActiveVoxelBoundingBox();
-            auto field = std::make_shared<snow::WindField>(
-                openvdb::BBoxd(surface.indexToWorld(box.min()), surface.indexToWorld(box.max())), s.wind);
-            field->classify(surface);
+        .def(py::init([](const FloatGrid& solid, const snow::BuildupSettings& s, const FloatGrid* surface) {
+            auto field = std::make_shared<snow::WindField>(snow::WindField::sceneBounds(solid), s.wind);
+            field->classify(surface ? *surface : solid);
             return field;
-        }), py::arg("surface"), py::arg("settings"))
+        }), py::arg("solid"), py::arg("settings"), py::arg("surface") = nullptr,
+           "The wind field a Simulation of this solid solves: its domain around phi_S, its solid cells "
+           "those of surface (phi_D; the solid itself when not given).")
         .def("solve", [](snow::WindField& w) {
             snow::WindSolveStats st;
             {

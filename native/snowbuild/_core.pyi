@@ -165,7 +165,9 @@ def required_half_width(radius: float, voxel_size: float) -> float:
 class WindField:
     """A Stable-Fluids wind field (staggered grid) around a scene; solid where phi_D < 0, and closed faces
     wherever a solid lies between two cell centres (a wall thinner than a cell still blocks the air)."""
-    def __init__(self, surface: LevelSet, settings: BuildupSettings) -> None: ...
+    def __init__(self, solid: LevelSet, settings: BuildupSettings, surface: Optional[LevelSet] = None) -> None:
+        """The field a Simulation of `solid` solves: its domain around phi_S, its solid cells those of
+        `surface` (phi_D; the solid itself when not given)."""
     def solve(self) -> dict[str, float | int | bool]: ...
     def velocity(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
     @property

@@ -451,7 +451,7 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr su
     checkGrids();
     mSurfaceVolume = levelSetVolume(*mSurface);
     if (mSettings.wind.speed > 0.0 && !windState.empty()) {
-        mWind = std::make_shared<WindField>(activeWorldBox(*mSolid), mSettings.wind);
+        mWind = std::make_shared<WindField>(WindField::sceneBounds(*mSolid), mSettings.wind);
         mWind->importState(windState);
     }
 }
@@ -460,7 +460,7 @@ std::shared_ptr<WindField> Simulation::updatedWind(const openvdb::FloatGrid& sur
 {
     if (mSettings.wind.speed <= 0.0) return nullptr;
     auto wind = mWind ? std::make_shared<WindField>(*mWind)
-                      : std::make_shared<WindField>(activeWorldBox(*mSolid), mSettings.wind);
+                      : std::make_shared<WindField>(WindField::sceneBounds(*mSolid), mSettings.wind);
     // Re-solved, warm-started from the last field, only when snow changed which cells are solid.
     if (wind->classify(surface) || !wind->solved()) {
         stats.wind = wind->solve();

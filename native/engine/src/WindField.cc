@@ -78,6 +78,12 @@ double parallelMax(std::size_t n, F&& term)
 
 } // namespace
 
+openvdb::BBoxd WindField::sceneBounds(const openvdb::FloatGrid& solid)
+{
+    const openvdb::CoordBBox box = solid.evalActiveVoxelBoundingBox();
+    return openvdb::BBoxd(solid.indexToWorld(box.min()), solid.indexToWorld(box.max()));
+}
+
 WindField::WindField(const openvdb::BBoxd& scene, const WindSettings& settings) : mSettings(settings)
 {
     validateWindSettings(settings);

@@ -48,6 +48,10 @@ public:
     /// A domain around @a sceneBounds (world, metres) padded as @a settings say.
     WindField(const openvdb::BBoxd& sceneBounds, const WindSettings& settings);
 
+    /// The scene a wind field covers: the box of @a solid's active voxel centres (phi_S, not phi_D, so
+    /// the domain stays put while snow grows). Simulation and the bindings both take it from here.
+    static openvdb::BBoxd sceneBounds(const openvdb::FloatGrid& solid);
+
     /// Mark cells whose centre is inside @a surface (phi_D < 0) as solid, and close every face whose
     /// segment between the two cell centres passes through it (sampled at half a voxel or less), so a
     /// solid thinner than a wind cell blocks the air as a thick one does; returns whether any changed.

@@ -13,7 +13,8 @@ namespace {
 
 using Kind = SettingSpec::Kind;
 
-/// A Float setting bound to @a field of BuildupSettings (or of its wind settings, through @a member).
+/// A Float or Int row read and written by @a get / @a set (SNOW_FIELD makes both from a field). An Int's
+/// bounds come as doubles; a maximum past 9.2e18 stands for INT64_MAX, which a double cannot hold.
 template<typename Get, typename Set>
 SettingSpec number(std::string name, Kind kind, double min, double max, std::string unit, std::string doc,
                    Get get, Set set)

@@ -486,17 +486,8 @@ PYBIND11_MODULE(_core, m)
             return py::make_tuple(o[0], o[1], o[2]);
         })
         .def("max_divergence", &snow::WindField::maxDivergence)
-        .def("solid_face_flux", [](const snow::WindField& w) {
-            // Largest |velocity| on a closed face (of a solid cell, or one a thin solid closes): must be 0.
-            double worst = 0.0;
-            const auto d = w.dims();
-            for (int axis = 0; axis < 3; ++axis)
-                for (int k = 0; k < d[2] + (axis == 2); ++k)
-                    for (int j = 0; j < d[1] + (axis == 1); ++j)
-                        for (int i = 0; i < d[0] + (axis == 0); ++i)
-                            if (w.isClosed(axis, i, j, k)) worst = std::max(worst, std::abs(double(w.face(axis, i, j, k))));
-            return worst;
-        })
+        .def("solid_face_flux", &snow::WindField::maxClosedFaceFlux,
+             "Largest |velocity| on a closed face (of a solid cell, or one a thin solid closes): must be 0.")
         .def("closed_faces", [](const snow::WindField& w, int axis) {
             if (axis < 0 || axis > 2) throw py::value_error("axis must be 0, 1 or 2");
             const auto d = w.dims();

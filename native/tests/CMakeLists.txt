@@ -5,6 +5,7 @@ add_executable(snowengine_tests
   test_mesh.cc
   test_scan_convert.cc
   test_vdb_file.cc
+  test_wind_field.cc
 )
 target_link_libraries(snowengine_tests PRIVATE snowengine GTest::gtest_main)
 gtest_discover_tests(snowengine_tests DISCOVERY_TIMEOUT 60)

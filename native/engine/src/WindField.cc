@@ -457,6 +457,17 @@ int WindField::project(Accuracy accuracy)
     return it;
 }
 
+double WindField::maxClosedFaceFlux() const
+{
+    double worst = 0.0;
+    for (int axis = 0; axis < 3; ++axis) {
+        for (std::size_t f = 0; f < mFace[axis].size(); ++f) {
+            if (mClosed[axis][f]) worst = std::max(worst, std::abs(double(mFace[axis][f])));
+        }
+    }
+    return worst;
+}
+
 double WindField::maxDivergence() const
 {
     if (mSettings.speed <= 0.0) return 0.0;

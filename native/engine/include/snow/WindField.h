@@ -78,6 +78,9 @@ public:
     bool isClosed(int axis, int i, int j, int k) const { return mClosed[axis][faceIndex(axis, i, j, k)] != 0; }
     /// Max |div u| h / speed over the free fluid cells.
     double maxDivergence() const;
+    /// Largest |velocity| (m/s) on a closed face (isClosed()): the free-slip boundary's check, 0 when
+    /// no air passes any solid.
+    double maxClosedFaceFlux() const;
 
     /// The staggered components and pressure as grids named wind_x, wind_y, wind_z, wind_p (index
     /// space of this field), for saving a run's state.

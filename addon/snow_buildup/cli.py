@@ -20,7 +20,7 @@ import sys
 
 import bpy
 
-from . import bake_job, baking, cache, native, properties, settings_table
+from . import bake_job, baking, cache, native, settings_table
 
 PROG = "snow_buildup.cli"
 
@@ -163,7 +163,7 @@ def _bake(args):
     p = baking.props(scene)
     if p.mesh_object is not None:
         _say(f"Snow: objects '{p.volume_object.name}' (volume) and '{p.mesh_object.name}' (mesh, grid "
-             f"'{properties.GRID_OF_OUTPUT[p.output]}')")
+             f"'{settings_table.GRID_OF_OUTPUT[p.output]}')")
     if args.save is not None:
         return _save(args.save)
     return 0

@@ -12,9 +12,6 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 from . import settings_table
 
 DEFAULT_CACHE = "//snow_cache/"
-OUTPUTS = settings_table.OUTPUTS
-GRID_OF_OUTPUT = settings_table.GRID_OF_OUTPUT
-
 # What to do when Output or Gap changes: set by register() in __init__.py (baking.update_display), so
 # this module needs nothing of the logic that acts on the properties.
 display_changed = None
@@ -59,7 +56,7 @@ _annotations.update(
         name="Cache", default=DEFAULT_CACHE, subtype="DIR_PATH",
         description="Directory for the baked frames (snow_NNNN.vdb and .json); '//' is the .blend file's "
         "folder (the temporary folder while the .blend is unsaved)"),
-    output=EnumProperty(name="Output", items=OUTPUTS, default="SNOW", update=_display_changed,
+    output=EnumProperty(name="Output", items=settings_table.OUTPUTS, default="SNOW", update=_display_changed,
                         description="What the snow mesh shows"),
     gap=FloatProperty(
         name="Gap", default=0.25, min=0.0, max=2.0, precision=2, update=_display_changed,

@@ -49,8 +49,6 @@ private:
     std::chrono::steady_clock::time_point mStart = std::chrono::steady_clock::now();
 };
 
-
-
 /// World-space box of a grid's active voxel centres.
 openvdb::BBoxd activeWorldBox(const openvdb::FloatGrid& grid)
 {
@@ -246,10 +244,10 @@ DepositShape holdDeposit(const FrameRun& run, const Package& p, DepositSite& sit
 /// radius in is no steeper than kHoldInwardSlope and kHoldInwardMargin inside the limit: the plate
 /// then keeps 98% (88%), a 35 degree one 90% instead of 71%. On a steeper object inwards is uphill on
 /// a face with no more room: remainders climbed it dozens of times each, a 64.6 degree plate kept no
-/// more and the Figure 9 cap's 1-voxel layer ended 5 degrees shorter. Elsewhere: down the tangent plane where it slopes
-/// (by more than a quarter voxel across the domain), else towards the lowest part of the surface round
-/// the domain's rim (a hollow), on ground level all round nowhere (zero): it deposits again where it
-/// is. Never in a random direction.
+/// more and the Figure 9 cap's 1-voxel layer ended 5 degrees shorter. Elsewhere: down the tangent
+/// plane where it slopes (by more than a quarter voxel across the domain), else towards the lowest part
+/// of the surface round the domain's rim (a hollow), on ground level all round nowhere (zero): it
+/// deposits again where it is. Never in a random direction.
 openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, SurfaceProbe& probe, Random& random)
 {
     const Vec3d& n = site.normal;
@@ -421,7 +419,6 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
 }
 
 } // namespace
-
 
 double Simulation::requiredHalfWidth(double radius, double voxelSize)
 {

@@ -1,6 +1,5 @@
 #include "snow/SettingsSchema.h"
 
-#include "snow/AngleOfRepose.h"
 #include "snow/Error.h"
 
 #include <cmath>

@@ -21,6 +21,7 @@ from _support import check  # noqa: E402
 from snow_buildup import baking, native, scene_import, settings_table  # noqa: E402
 
 DX = 0.06
+SOLIDIFY_VOXELS = 3.0  # the thickness the engine gives an open mesh (scan_convert's solidify_thickness)
 FRAMES = 4
 TMP = tempfile.mkdtemp(prefix="snow_bake_")
 CACHE = os.path.join(TMP, "cache")
@@ -135,9 +136,9 @@ def test_mesh_lines_up_with_the_source():
     lo, hi = surface.min(0), surface.max(0)
     d_lo, d_hi = lo - source.min(0), hi - source.max(0)
     print(f"     frame 0 surface mesh vs objects: bbox min {np.round(d_lo / DX, 3)} voxel, max "
-          f"{np.round(d_hi / DX, 3)} voxel (z min: the ground's {baking.CLOSE_OPEN_VOXELS:g}-voxel base)")
+          f"{np.round(d_hi / DX, 3)} voxel (z min: the ground's {SOLIDIFY_VOXELS:g}-voxel base)")
     check(np.all(np.abs(d_lo[:2]) < DX) and np.all(np.abs(d_hi) < DX), "surface mesh off the objects by a voxel")
-    check(abs(d_lo[2] + baking.CLOSE_OPEN_VOXELS * DX) < DX, f"ground base {d_lo[2]}")
+    check(abs(d_lo[2] + SOLIDIFY_VOXELS * DX) < DX, f"ground base {d_lo[2]}")
     # The snow rests on the ground plane itself, not on a shell a voxel above it.
     p.output = "SNOW"
     snow = _snow_points(FRAMES)

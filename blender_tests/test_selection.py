@@ -75,8 +75,10 @@ def test_mirrored_object_stays_solid():
     box = _support.cube_object("Mirrored")
     box.location = (0.3, 0.2, 0.1)
     box.scale = (-1.0, 0.5, 1.0)
-    vertices, triangles = mesh_export.world_triangles(box, _depsgraph())
-    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    faces = mesh_export.world_faces(box, _depsgraph())
+    q = faces.quads
+    triangles = np.concatenate([faces.triangles.reshape(-1, 3), q[:, [0, 1, 2]], q[:, [0, 2, 3]]])
+    a, b, c = (faces.vertices[triangles[:, i]] for i in range(3))
     signed_volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6
     check(abs(signed_volume - 4.0) < 1e-6, f"signed volume of the exported mirrored box {signed_volume}")
     exported = mesh_export.export_objects([box], _depsgraph())

@@ -18,6 +18,7 @@ add_library(snowengine STATIC
   engine/src/Meshing.cc
   engine/src/ScanConvert.cc
   engine/src/SettingsSchema.cc
+  engine/src/Solidify.cc
   engine/src/VdbFile.cc
   engine/src/WindField.cc
 )

@@ -63,11 +63,23 @@ def test_two_overlapping_boxes_union():
     assert ls.volume() == pytest.approx(1.5, rel=0.01)
 
 
-def test_open_plane_becomes_a_slab_two_offsets_thick():
+@pytest.mark.parametrize("flipped", [False, True])
+def test_open_plane_is_solidified_below_its_surface(flipped):
+    v, q = plane(size=2.0)
+    mesh = snowbuild.Mesh("ground", v, quads=q[:, ::-1] if flipped else q)
+    assert mesh.topology()["closed"] is False
+    ls = snowbuild.scan_convert([mesh], voxel_size=0.05)
+    # Snow rests on the plane itself: phi = z above it, and the solid is solidify_thickness voxels below.
+    d = ls.sample([[0, 0, 0.0], [0, 0, 0.1], [0, 0, -0.1], [0, 0, -0.25]])
+    assert d == pytest.approx([0.0, 0.1, -0.05, 0.1], abs=0.005)
+    assert ls.volume() == pytest.approx(2.0 * 2.0 * 3 * 0.05, rel=0.01)
+
+
+def test_open_plane_in_a_shell_is_a_slab_two_offsets_thick():
     v, q = plane(size=2.0)
     mesh = snowbuild.Mesh("ground", v, quads=q)
-    assert mesh.topology()["closed"] is False
-    ls = snowbuild.scan_convert([mesh], voxel_size=0.05, shell_offset=1.0)
+    ls = snowbuild.scan_convert([mesh], voxel_size=0.05, open_meshes=snowbuild.OpenMeshPolicy.CLOSE_SHELL,
+                                shell_offset=1.0)
     # Thickness 2 * offset = 0.1: phi(0,0,z) = |z| - 0.05 near the middle of the plane.
     d = ls.sample([[0, 0, 0.0], [0, 0, 0.1], [0, 0, -0.1]])
     assert d == pytest.approx([-0.05, 0.05, 0.05], abs=0.005)
@@ -79,10 +91,11 @@ def test_open_plane_becomes_a_slab_two_offsets_thick():
 def test_open_box_never_has_wrong_signs():
     v, q = box()
     mesh = snowbuild.Mesh("open_box", v, quads=q[:5])
-    ls = snowbuild.scan_convert([mesh], voxel_size=0.05)
-    # Without the shell the centre of a box missing its lid reads inside; with it, outside.
-    assert ls.sample([[0.5, 0.5, 0.5]])[0] > 0
-    assert ls.sample([[0.0, 0.5, 0.5]])[0] < 0
+    for policy in snowbuild.OpenMeshPolicy.SOLIDIFY, snowbuild.OpenMeshPolicy.CLOSE_SHELL:
+        ls = snowbuild.scan_convert([mesh], voxel_size=0.05, open_meshes=policy)
+        # A plain signed conversion reads the centre of a box missing its lid as inside: it is outside.
+        assert ls.sample([[0.5, 0.5, 0.5]])[0] > 0
+        assert ls.sample([[-0.025, 0.5, 0.5]])[0] < -0.02  # in the wall, whichever side it grew to
 
 
 def test_open_mesh_refused_on_request():

@@ -14,10 +14,6 @@ from . import bake_job, cache, mesh_export, native, scene_import, settings_table
 from .settings_table import GRID_OF_OUTPUT
 
 
-# Open meshes (a ground plane) are given this many voxels of thickness below them (mesh_export.solidify_down).
-CLOSE_OPEN_VOXELS = 3.0
-
-
 def props(scene):
     return scene.snow_buildup
 
@@ -118,8 +114,7 @@ def prepare(context, resume=False):
         raise ValueError("a snow bake is already running; wait for it or press Esc")
     settings = bake_settings(scene)
     directory = cache_directory(scene)
-    exported = mesh_export.export_objects(bake_objects(context, resume), context.evaluated_depsgraph_get(),
-                                          close_open=CLOSE_OPEN_VOXELS * settings["voxel_size"])
+    exported = mesh_export.export_objects(bake_objects(context, resume), context.evaluated_depsgraph_get())
     cache.check_writable(directory)
     info = cache.inspect(directory, settings, exported.digest)
     if info.mismatch:

@@ -24,12 +24,12 @@ class Faces(NamedTuple):
     quads: np.ndarray
 
 
-def export_objects(objects, depsgraph, close_open=0.0):
+def export_objects(objects, depsgraph):
     """World-space meshes of the mesh objects among ``objects``; others are skipped with a warning.
 
-    With ``close_open`` > 0, a mesh with holes (a ground plane, a terrain) is given that thickness below
-    its surface first (see solidify_down). Raises ValueError when nothing is left to convert, or when a
-    mesh object has no faces.
+    Open meshes (a ground plane) go as they are: the engine's scan conversion gives them thickness, the
+    same way for a bake, *Convert Selected* and the command line. Raises ValueError when nothing is left
+    to convert, or when a mesh object has no faces.
     """
     snowbuild = native.load()
     meshes, warnings, exported, arrays = [], [], [], []
@@ -40,10 +40,7 @@ def export_objects(objects, depsgraph, close_open=0.0):
         if ob.get(GENERATED_KEY):
             warnings.append(f"skipped '{ob.name}': Snow Buildup made it from a level set")
             continue
-        faces = world_faces(ob, depsgraph)
-        if close_open > 0.0 and has_boundary(faces):
-            faces = solidify_down(faces, close_open)
-        faces = canonical(faces)
+        faces = canonical(world_faces(ob, depsgraph))
         meshes.append(snowbuild.Mesh(ob.name, faces.vertices, _or_none(faces.triangles), _or_none(faces.quads)))
         exported.append(ob)
         arrays.append((ob.name, *faces))
@@ -74,24 +71,6 @@ def canonical(faces):
 
 def _or_none(a):
     return a if len(a) else None
-
-
-def world_mesh(ob, depsgraph):
-    """The evaluated triangles of mesh object ``ob`` in world space, as a snowbuild.Mesh."""
-    snowbuild = native.load()
-    vertices, triangles = world_triangles(ob, depsgraph)
-    return snowbuild.Mesh(ob.name, vertices, triangles)
-
-
-def world_triangles(ob, depsgraph):
-    """(vertices (N, 3) float64 in world space, triangles (M, 3) int32, wound outward) of ``ob``."""
-    vertices, triangles, matrix = _evaluated_triangles(ob, depsgraph)
-    _require_faces(ob, vertices, triangles)
-    world = vertices @ matrix[:3, :3].T + matrix[:3, 3]
-    if np.linalg.det(matrix[:3, :3]) < 0:
-        # A mirroring transform turns the faces inside out; flip them so the normals point outward again.
-        triangles = np.ascontiguousarray(triangles[:, ::-1])
-    return world, triangles
 
 
 def world_faces(ob, depsgraph):
@@ -146,73 +125,3 @@ def _mesh_faces(mesh):
         tris.append(lt.reshape(-1, 3)[total[owner] > 4])
     triangles = np.concatenate(tris).reshape(-1, 3).astype(np.int32)
     return co.reshape(-1, 3).astype(np.float64), triangles, quads.reshape(-1, 4).astype(np.int32)
-
-
-def _evaluated_triangles(ob, depsgraph):
-    ob_eval = ob.evaluated_get(depsgraph)
-    mesh = ob_eval.to_mesh()
-    try:
-        mesh.calc_loop_triangles()
-        co = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
-        mesh.vertices.foreach_get("co", co)
-        tris = np.empty(len(mesh.loop_triangles) * 3, dtype=np.int32)
-        mesh.loop_triangles.foreach_get("vertices", tris)
-        matrix = np.array(ob_eval.matrix_world, dtype=np.float64)
-    finally:
-        ob_eval.to_mesh_clear()
-    return co.reshape(-1, 3).astype(np.float64), tris.reshape(-1, 3), matrix
-
-
-def has_boundary(faces):
-    """Whether some edge belongs to one face only: the mesh has a hole or an open rim."""
-    t, q = faces.triangles, faces.quads
-    edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]],
-                            q[:, [0, 1]], q[:, [1, 2]], q[:, [2, 3]], q[:, [3, 0]]])
-    _, counts = np.unique(np.sort(edges, axis=1), axis=0, return_counts=True)
-    return bool((counts == 1).any())
-
-
-def solidify_down(faces, thickness):
-    """The open surface closed into a solid ``thickness`` thick *behind* it: its own faces stay on top.
-
-    The engine would close an open mesh itself, but as a shell around it, so snow would settle one voxel
-    above a ground plane and float above it in the render. Extruded down (along the side its normals
-    face away from; flipped first when they mostly face down, as on a plane turned over), the plane's
-    surface is where the snow rests.
-    """
-    import bmesh
-    import bpy
-
-    mesh = _mesh_from_faces(faces)
-    bm = bmesh.new()
-    try:
-        bm.from_mesh(mesh)
-        if sum(f.normal.z * f.calc_area() for f in bm.faces) < 0.0:
-            bmesh.ops.reverse_faces(bm, faces=bm.faces[:])
-        bmesh.ops.solidify(bm, geom=bm.faces[:], thickness=thickness)
-        bm.to_mesh(mesh)
-        vertices, triangles, quads = _mesh_faces(mesh)
-    finally:
-        bm.free()
-        bpy.data.meshes.remove(mesh)
-    # The original vertices keep their exact float64 positions; only the new ones come from float32.
-    vertices[:len(faces.vertices)] = faces.vertices
-    return Faces(vertices, triangles, quads)
-
-
-def _mesh_from_faces(faces):
-    import bpy
-
-    corners = np.concatenate([faces.triangles.ravel(), faces.quads.ravel()]).astype(np.int32)
-    total = np.concatenate([np.full(len(faces.triangles), 3), np.full(len(faces.quads), 4)]).astype(np.int32)
-    mesh = bpy.data.meshes.new(".snow_buildup_solidify")
-    mesh.vertices.add(len(faces.vertices))
-    mesh.vertices.foreach_set("co", faces.vertices.astype(np.float32).ravel())
-    mesh.loops.add(len(corners))
-    mesh.loops.foreach_set("vertex_index", corners)
-    mesh.polygons.add(len(total))
-    mesh.polygons.foreach_set("loop_start", (np.cumsum(total) - total).astype(np.int32))
-    mesh.polygons.foreach_set("loop_total", total)
-    # The loops' edge indices are still unset: calc_edges makes the edges and fills them in.
-    mesh.update(calc_edges=True)
-    return mesh

@@ -322,6 +322,7 @@ PYBIND11_MODULE(_core, m)
         .def_property_readonly("percent", &snow::Interrupter::percent);
 
     py::enum_<snow::OpenMeshPolicy>(m, "OpenMeshPolicy")
+        .value("SOLIDIFY", snow::OpenMeshPolicy::Solidify)
         .value("CLOSE_SHELL", snow::OpenMeshPolicy::CloseShell)
         .value("REFUSE", snow::OpenMeshPolicy::Refuse);
 
@@ -385,18 +386,20 @@ PYBIND11_MODULE(_core, m)
     }, py::arg("meshes"), py::arg("voxel_size"), py::arg("half_width") = 3.0);
 
     m.def("scan_convert", [](const std::vector<snow::Mesh>& meshes, double voxelSize, double halfWidth,
-                             snow::OpenMeshPolicy policy, double shellOffset, double budget,
-                             snow::Interrupter* interrupter) {
+                             snow::OpenMeshPolicy policy, double solidifyThickness, double shellOffset,
+                             double budget, snow::Interrupter* interrupter) {
         snow::ScanOptions o;
         o.voxelSize = voxelSize;
         o.halfWidthVoxels = halfWidth;
         o.openMeshes = policy;
+        o.solidifyVoxels = solidifyThickness;
         o.shellOffsetVoxels = shellOffset;
         if (!(budget > 0.0)) throw snow::InvalidInput("memory budget must be a positive number of bytes");
         o.memoryBudgetBytes = budget >= 1.8e19 ? ~std::size_t(0) : std::size_t(budget);
         return snow::scanConvert(meshes, o, interrupter);
     }, py::arg("meshes"), py::arg("voxel_size"), py::arg("half_width") = 3.0,
-       py::arg("open_meshes") = snow::OpenMeshPolicy::CloseShell, py::arg("shell_offset") = 1.0,
+       py::arg("open_meshes") = snow::OpenMeshPolicy::Solidify, py::arg("solidify_thickness") = 3.0,
+       py::arg("shell_offset") = 1.0,
        py::arg("memory_budget") = double(std::size_t(8) << 30), py::arg("interrupter") = nullptr, Release());
 
     py::class_<snow::DualLevelSet>(m, "DualLevelSet")

@@ -23,6 +23,7 @@ class Interrupter:
 
 class OpenMeshPolicy(enum.Enum):
     """What scan_convert does with a mesh that has holes or non-manifold edges."""
+    SOLIDIFY = ...  # give it solidify_thickness voxels of thickness behind its faces (below a ground plane)
     CLOSE_SHELL = ...  # wrap it in a shell 2 * shell_offset voxels thick
     REFUSE = ...  # raise ValueError naming the mesh
 
@@ -84,7 +85,8 @@ def scan_convert(
     meshes: list[Mesh],
     voxel_size: float,
     half_width: float = 3.0,
-    open_meshes: OpenMeshPolicy = OpenMeshPolicy.CLOSE_SHELL,
+    open_meshes: OpenMeshPolicy = OpenMeshPolicy.SOLIDIFY,
+    solidify_thickness: float = 3.0,
     shell_offset: float = 1.0,
     memory_budget: float = 8 * 2**30,
     interrupter: Optional[Interrupter] = None,

@@ -42,10 +42,46 @@ TEST(ScanConvert, SphereSignsDistancesAndVolume)
     EXPECT_NEAR(levelSetVolume(*grid), 4.0 / 3.0 * M_PI, 0.01 * 4.0 / 3.0 * M_PI);
 }
 
+// A 1 x 1 m square at z = 0 made of two triangles; flipped: wound clockwise seen from above; mixed: one
+// triangle each way, which no orientation makes consistent.
+static Mesh square(bool flipped, bool mixed)
+{
+    Mesh m;
+    m.name = "square";
+    m.points = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}};
+    m.triangles = {{0, 1, 2}, {0, 2, 3}};
+    if (flipped) m.triangles = {{2, 1, 0}, {3, 2, 0}};
+    if (mixed) m.triangles = {{0, 1, 2}, {3, 2, 0}};
+    return m;
+}
+
+TEST(ScanConvert, OpenSheetIsSolidifiedBelowItsSurface)
+{
+    initializeOpenVdb();
+    const auto o = options(0.05);
+    for (bool flipped : {false, true}) {
+        const auto grid = scanConvert({square(flipped, false)}, o);
+        // The top stays on the sheet; the solid reaches solidifyVoxels below it.
+        EXPECT_NEAR(at(*grid, {0.5, 0.5, 0.1}), 0.1, 0.005) << "flipped " << flipped;
+        EXPECT_LT(at(*grid, {0.5, 0.5, -0.075}), -0.05) << "flipped " << flipped;
+        EXPECT_NEAR(at(*grid, {0.5, 0.5, -0.25}), 0.25 - o.solidifyVoxels * o.voxelSize, 0.005);
+    }
+}
+
+TEST(ScanConvert, SheetThatCannotBeOrientedGetsAShell)
+{
+    initializeOpenVdb();
+    const auto o = options(0.05);
+    const auto grid = scanConvert({square(false, true)}, o);
+    EXPECT_NEAR(at(*grid, {0.5, 0.5, 0.1}), 0.1 - o.shellOffsetVoxels * o.voxelSize, 0.005);
+    EXPECT_NEAR(at(*grid, {0.5, 0.5, -0.1}), 0.1 - o.shellOffsetVoxels * o.voxelSize, 0.005);
+}
+
 TEST(ScanConvert, OpenBoxIsWrappedInAShellWithCorrectSigns)
 {
     initializeOpenVdb();
     auto o = options(0.05);
+    o.openMeshes = OpenMeshPolicy::CloseShell;
     const auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1}, true)}, o);
     // The inside of an open box is outside the shell: the centre must read positive.
     EXPECT_GT(at(*grid, {0.5, 0.5, 0.5}), 0.0f);

@@ -38,6 +38,10 @@ void validateOptions(const ScanOptions& o)
         throw InvalidInput("narrow-band half width must be at least 2 voxels, got " +
                            std::to_string(o.halfWidthVoxels));
     }
+    if (!std::isfinite(o.solidifyVoxels) || o.solidifyVoxels <= 0.0) {
+        throw InvalidInput("thickness for open meshes must be > 0 voxels, got " +
+                           std::to_string(o.solidifyVoxels));
+    }
     if (!std::isfinite(o.shellOffsetVoxels) || o.shellOffsetVoxels <= 0.0) {
         throw InvalidInput("shell offset for open meshes must be > 0 voxels, got " +
                            std::to_string(o.shellOffsetVoxels));
@@ -92,7 +96,10 @@ openvdb::FloatGrid::Ptr convertOne(const Mesh& mesh, const openvdb::math::Transf
         throw InvalidInput("mesh '" + mesh.name + "' is not closed (" +
             std::to_string(topology.boundaryEdges) + " boundary and " +
             std::to_string(topology.nonManifoldEdges) + " non-manifold edges); close its holes, or let "
-            "open meshes be wrapped in a shell");
+            "open meshes be given thickness");
+    } else if (const auto solid = o.openMeshes == OpenMeshPolicy::Solidify ?
+                   solidify(mesh, o.solidifyVoxels * o.voxelSize) : std::nullopt) {
+        grid = closedMeshToLevelSet(*solid, xform, o, interrupter);
     } else {
         grid = openMeshToShell(mesh, xform, o, interrupter);
     }

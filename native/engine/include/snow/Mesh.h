@@ -5,6 +5,7 @@
 #include <openvdb/Types.h>
 
 #include <cstddef>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,12 @@ MeshTopology analyzeTopology(const Mesh& mesh);
 
 /// World-space surface area of the mesh (quads split along their first diagonal).
 double surfaceArea(const Mesh& mesh);
+
+/// The open sheet @a open closed into a solid @a thickness metres thick behind its faces, as Blender's
+/// Solidify modifier does: its own faces stay where they are, so snow rests on a ground plane's surface
+/// rather than on a shell around it. Faces that mostly point down are flipped first (a plane turned
+/// over). std::nullopt when the faces cannot be oriented consistently or an edge joins three faces.
+std::optional<Mesh> solidify(const Mesh& open, double thickness);
 
 /// Axis-aligned world-space bounds of the mesh's vertices.
 openvdb::BBoxd worldBounds(const Mesh& mesh);

@@ -14,6 +14,9 @@ namespace snow {
 /// What to do with a mesh that has holes or non-manifold edges, for which a plain signed conversion
 /// would return wrong inside/outside signs.
 enum class OpenMeshPolicy {
+    /// Give it thickness behind its faces (snow::solidify), so a ground plane's surface stays where the
+    /// snow rests; a sheet whose faces cannot be oriented consistently is wrapped in a shell instead.
+    Solidify,
     /// Wrap it in a closed shell: the unsigned distance field rebuilt at a small iso offset. A thin open
     /// sheet (a single ground plane) becomes a slab 2 * offset thick.
     CloseShell,
@@ -26,7 +29,8 @@ struct ScanOptions
 {
     double voxelSize = 0.05;            ///< metres; must be > 0
     double halfWidthVoxels = 3.0;       ///< narrow-band half width, in voxels; >= 2
-    OpenMeshPolicy openMeshes = OpenMeshPolicy::CloseShell;
+    OpenMeshPolicy openMeshes = OpenMeshPolicy::Solidify;
+    double solidifyVoxels = 3.0;        ///< thickness given to an open sheet by Solidify, in voxels; > 0
     double shellOffsetVoxels = 1.0;     ///< iso offset of a closed shell, in voxels; > 0
     std::size_t memoryBudgetBytes = std::size_t(8) << 30;  ///< refuse grids estimated above this
 };

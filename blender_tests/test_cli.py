@@ -71,7 +71,8 @@ def test_second_session_resumes():
 def test_failures_exit_non_zero():
     cases = (
         (("--objects", "Nope"), 2, "no object 'Nope'"),
-        (("--frames", "5-2"), 2, "START <= END"),
+        (("--frames", "5-2"), 2, "need 0 <= FIRST <= LAST"),
+        (("--frames", "1-1000000000"), 2, "at most 1000000"),
         (("--temperature", "5"), 2, "out of range"),
         (("--voxel-size", "abc"), 2, "invalid float"),
         (("--cache", os.path.join(BLEND, "x")), 1, "cannot write the cache directory"),

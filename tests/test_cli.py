@@ -332,4 +332,12 @@ def test_band_half_width():
 @pytest.mark.parametrize("text, frames", [("24", (1, 24)), ("1-24", (1, 24)), ("5-5", (5, 5)), ("0", (0, 0)),
                                           ("0-3", (0, 3)), (" 2-4 ", (2, 4))])
 def test_frame_ranges(text, frames):
-    assert cli.parse_frames(text) == frames
+    assert bake.parse_frames(text) == frames
+
+
+@pytest.mark.parametrize("text, fragment", [("x", "must be N"), ("3-1", "need 0 <= FIRST <= LAST"),
+                                            ("-2", "must be N"), ("1-1000000000", "at most 1000000")])
+def test_bad_frame_ranges_name_the_option(text, fragment):
+    with pytest.raises(ValueError, match=fragment) as error:
+        bake.parse_frames(text, "--frames")
+    assert str(error.value).startswith("--frames")

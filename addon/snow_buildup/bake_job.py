@@ -166,26 +166,6 @@ class BakeJob:
             return "INFO", f"Snow: frames 1-{self.total} were already baked"
         return "INFO", f"Snow: complete ({self.elapsed():.1f} s)"
 
-    def progress_line(self, progress):
-        """One line for a console or log about ``progress``, or None for steps not worth a line."""
-        if progress.kind == "frame" and progress.frame == 0:
-            voxels = progress.stats.get("active_voxels")
-            return (f"Snow: frame 0/{self.total} (the scene as level sets{f', {voxels} active voxels' if voxels else ''})"
-                    f" in {progress.seconds:.2f} s")
-        if progress.kind == "frame":
-            parts = [f"Snow: frame {progress.frame}/{self.total} in {progress.seconds:.2f} s"]
-            per_frame = self.seconds_per_frame()
-            if per_frame is not None:
-                parts.append(f"{per_frame:.2f} s/frame")
-            for key, label in (("deposits", "deposits"), ("volume_added", "m³ added")):
-                if key in progress.stats:
-                    value = progress.stats[key]
-                    parts.append(f"{value:.4g} {label}" if isinstance(value, float) else f"{value} {label}")
-            return " · ".join(parts)
-        if progress.kind in ("scan", "resume", "up_to_date"):
-            return f"Snow: {progress.message}"
-        return None
-
     @property
     def succeeded(self):
         return self.error is None and self.result is not None and not self.result.canceled

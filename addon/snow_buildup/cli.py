@@ -20,7 +20,7 @@ import sys
 
 import bpy
 
-from . import bake_job, baking, cache, native, settings_table
+from . import baking, cache, native, settings_table
 
 PROG = "snow_buildup.cli"
 
@@ -93,22 +93,13 @@ def build_parser():
     return parser
 
 
-def parse_frames(text):
-    """'5-24' -> (5, 24); '24' -> (1, 24)."""
-    try:
-        first, _, last = text.strip().partition("-")
-        start, end = (int(first), int(last)) if last else (1, int(first))
-    except ValueError:
-        raise UsageError(f"--frames must be START-END or END, e.g. 1-24 or 24; got {text!r}") from None
-    if start < 0 or end < start:
-        raise UsageError(f"--frames {text}: need 0 <= START <= END")
-    return start, end
-
-
 def _apply_options(scene, args):
     p = baking.props(scene)
     if args.frames:
-        p.frame_start, p.frame_end = parse_frames(args.frames)
+        try:
+            p.frame_start, p.frame_end = native.submodule("bake").parse_frames(args.frames)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
     if args.cache:
         p.cache_directory = args.cache
     if args.output:
@@ -170,10 +161,9 @@ def _bake(args):
 
 
 def _print_progress(progress):
-    job = bake_job.current()  # the job calling back (run_blocking made it)
-    line = job.progress_line(progress) if job is not None else None
+    line = progress.line()
     if line:
-        _say(line)
+        _say(f"Snow: {line}")
 
 
 def _save(path):

@@ -70,9 +70,9 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         wm = context.window_manager
 
         def progress(p):
-            line = job.progress_line(p)
+            line = p.line()
             if line:
-                print(line, flush=True)
+                print(f"Snow: {line}", flush=True)
             wm.progress_update(job.fraction())
 
         job = self._prepare(context)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 
 from . import _core
-from .scene import Scene, buildup_settings, validate_settings
+from .scene import MAX_FRAMES, Scene, buildup_settings, validate_settings
 
 __all__ = [
     "Bake",
@@ -48,6 +48,7 @@ __all__ = [
     "frame_path",
     "free",
     "inspect",
+    "parse_frames",
 ]
 
 FORMAT = "snowbuild-frame"
@@ -76,6 +77,51 @@ class Progress:
     seconds: float = 0.0
     stats: Mapping[str, Any] = field(default_factory=dict)
     message: str = ""
+
+    def line(self) -> Optional[str]:
+        """One line for a console or log about this report (the command line and Blender print the same),
+        or None for a report not worth a line."""
+        if self.kind in ("scan", "resume", "up_to_date", "done"):
+            return self.message
+        if self.kind != "frame":
+            return None
+        parts = [f"frame {self.frame}/{self.last}", f"{self.seconds:.2f} s"]
+        if self.frame == 0:
+            parts.append(f"scene scan-converted, {self.stats.get('active_voxels', 0)} voxels")
+        for label, key, fmt, unit in _PROGRESS_COLUMNS:
+            if key in self.stats:
+                value = self.stats[key]
+                parts.append(f"{label} {fmt.format(value) if isinstance(value, (int, float)) else value}{unit}")
+        return "  ".join(parts)
+
+
+# A frame's statistics in its progress line: (label, key, format, unit).
+_PROGRESS_COLUMNS = (
+    ("emitted", "emitted", "{:d}", ""),
+    ("deposited", "deposits", "{:d}", ""),
+    ("lost", "lost", "{:d}", ""),
+    ("added", "volume_added", "{:.4g}", " m3"),
+)
+
+
+def parse_frames(text: str, option: str = "--frames") -> tuple[int, int]:
+    """A frame range as both command lines take it: 'N' is 1..N ('0' is frame 0 alone), 'FIRST-LAST' is
+    FIRST..LAST. ValueError naming ``option`` for anything else, or a range past the scene format's cap."""
+    t = str(text).strip()
+    try:
+        if "-" in t:
+            a, b = t.split("-", 1)
+            first, last = int(a), int(b)
+        else:
+            last = int(t)
+            first = 1 if last >= 1 else 0
+    except ValueError:
+        raise ValueError(f"{option} must be N (frames 1..N) or FIRST-LAST, e.g. 24 or 1-24; got {text!r}") from None
+    if first < 0 or last < first:
+        raise ValueError(f"{option} {t}: need 0 <= FIRST <= LAST")
+    if last > MAX_FRAMES:
+        raise ValueError(f"{option} {t}: the last frame may be at most {MAX_FRAMES}; bake fewer frames")
+    return first, last
 
 
 @dataclass

@@ -27,34 +27,10 @@ from . import bake as _bake
 from . import scene as _scene
 
 PROG = "snowbuild"
-# What a frame's statistics are called, best first: (label, keys, format, unit).
-_STAT_COLUMNS = (
-    ("emitted", ("emitted",), "{:d}", ""),
-    ("deposited", ("deposits",), "{:d}", ""),
-    ("lost", ("lost",), "{:d}", ""),
-    ("added", ("volume_added",), "{:.4g}", " m3"),
-)
 
 
 class UserError(Exception):
     """Bad input found by the command line itself."""
-
-
-def parse_frames(text: str) -> tuple[int, int]:
-    """'24' -> (1, 24); '5-24' -> (5, 24); '0-3' -> (0, 3); '0' -> (0, 0)."""
-    t = text.strip()
-    try:
-        if "-" in t:
-            a, b = t.split("-", 1)
-            first, last = int(a), int(b)
-        else:
-            last = int(t)
-            first = 1 if last >= 1 else 0  # '0': only frame 0, the scene before any snow
-    except ValueError:
-        raise UserError(f"--frames must be N (frames 1..N) or FIRST-LAST, e.g. 24 or 1-24; got {text!r}") from None
-    if first < 0 or last < first:
-        raise UserError(f"--frames {text}: need 0 <= FIRST <= LAST")
-    return first, last
 
 
 def _setting_options() -> list[tuple[str, str, type]]:
@@ -94,40 +70,16 @@ def _say(line: str) -> None:
     print(line, flush=True)
 
 
-def format_progress(p: _bake.Progress) -> Optional[str]:
-    if p.kind == "scan":
-        return p.message
-    if p.kind == "resume":
-        return p.message
-    if p.kind == "up_to_date":
-        return p.message
-    if p.kind == "done":
-        return p.message
-    if p.kind != "frame":
-        return None
-    parts = [f"frame {p.frame}/{p.last}", f"{p.seconds:.2f} s"]
-    if p.frame == 0:
-        parts.append(f"scene scan-converted, {p.stats.get('active_voxels', 0)} voxels")
-        return "  ".join(parts)
-    for label, keys, fmt, unit in _STAT_COLUMNS:
-        for key in keys:
-            if key in p.stats:
-                v = p.stats[key]
-                try:
-                    parts.append(f"{label} {fmt.format(v)}{unit}")
-                except (ValueError, TypeError):
-                    parts.append(f"{label} {v}{unit}")
-                break
-    return "  ".join(parts)
-
-
 def _run(args: argparse.Namespace) -> int:
     sc = _scene.load_scene(args.scene)
     overrides = {k[4:]: v for k, v in vars(args).items() if k.startswith("set_") and v is not None}
     if overrides:
         sc = sc.with_settings(overrides)
     if args.frames is not None:
-        first, last = parse_frames(args.frames)
+        try:
+            first, last = _bake.parse_frames(args.frames)
+        except ValueError as error:
+            raise UserError(str(error)) from None
     else:
         first, last = 1, int(sc.settings["frames"])
         if last < 1:
@@ -188,7 +140,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_progress(p: _bake.Progress) -> None:
-    line = format_progress(p)
+    line = p.line()
     if line:
         _say(line)
 

@@ -75,12 +75,13 @@ __all__ = [
 # declared once in native/engine/include/snow/SettingsSchema.h): its kind, default, inclusive range,
 # unit and doc come from there, so this module, the command line, the add-on's panel and SCENE_FORMAT.md
 # cannot disagree with the engine (tests/test_settings_schema.py holds the copies to it).
+MAX_FRAMES = 1_000_000  # the last frame a bake may reach, from a scene file or a command line
 _SCENE_ROWS = (
     {"name": "voxel_size", "kind": "float", "default": 0.02, "min": 1e-4, "max": 10.0, "unit": "m",
      "doc": "voxel edge of the level sets", "cached": True, "choices": (), "range": "[0.0001, 10] m"},
-    {"name": "frames", "kind": "int", "default": 24, "min": 0, "max": 1_000_000, "unit": "",
+    {"name": "frames", "kind": "int", "default": 24, "min": 0, "max": MAX_FRAMES, "unit": "",
      "doc": "frames 1..frames are baked; --frames overrides", "cached": False, "choices": (),
-     "range": "[0, 1000000]"},
+     "range": f"[0, {MAX_FRAMES}]"},
 )
 SCENE_SETTINGS = tuple(row["name"] for row in _SCENE_ROWS)  # settings of the scene, not of BuildupSettings
 

@@ -26,24 +26,11 @@ def test_angle_of_repose_range(t):
         snowbuild.angle_of_repose(t)
 
 
-@pytest.mark.parametrize("alpha", [0.0, 0.3, 0.8, 1.0])
-def test_shape_volume_equals_integral_of_profile(alpha):
-    r, h = 0.1, 0.07
-    d = np.linspace(0, r, 200001)
-    integral = np.trapz(2 * np.pi * d * snowbuild.shape_profile(d, r, h, max(alpha, 1e-9)), d)
-    assert snowbuild.shape_volume(r, h, max(alpha, 1e-9)) == pytest.approx(integral, rel=1e-6)
+def test_shape_volume():
+    # The integral of the profile and the joins of its parts are tested in C++ (ShapeFunction.*).
     assert snowbuild.shape_volume(1, 1, 0.8) == pytest.approx(np.pi * 0.290667, rel=1e-5)
     assert snowbuild.shape_volume(1, 1, 1e-9) == pytest.approx(np.pi / 3, rel=1e-6)  # the cone
-
-
-def test_shape_parts_meet_with_equal_value_and_slope():
-    r, h, a = 1.0, 0.5, 0.8
-    eps = 1e-7
-    left, right = snowbuild.shape_profile([a * r - eps, a * r + eps], r, h, a)
-    assert left == pytest.approx(right, abs=1e-6)
-    slope_left = (snowbuild.shape_profile([a - eps], r, h, a)[0] - snowbuild.shape_profile([a - 2 * eps], r, h, a)[0]) / eps
-    assert slope_left == pytest.approx(-h / r, rel=1e-3)
-    assert snowbuild.shape_profile([r, 1.5 * r], r, h, a) == pytest.approx([0.0, 0.0])
+    assert snowbuild.shape_volume(0.1, 0.07, 0.8) == pytest.approx(0.07 * 0.01 * np.pi * 0.290667, rel=1e-5)
 
 
 def test_shape_height_clamps():

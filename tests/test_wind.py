@@ -42,11 +42,6 @@ def test_multigrid_preconditioned_projections_take_few_iterations(building_wind)
     assert stats["pressure_iterations"] <= 15 * projections
 
 
-def test_no_flow_into_solid_cells(building_wind):
-    field, _ = building_wind
-    assert field.solid_face_flux() == 0.0
-
-
 def test_flow_stagnates_windward_and_speeds_up_over_the_top(building_wind):
     field, _ = building_wind
     windward = field.velocity([[-1.15, 0.0, 1.0]])[0]
@@ -75,7 +70,7 @@ def test_a_wall_thinner_than_a_wind_cell_shelters_its_lee():
     centres = origin[0] + (np.arange(field.dims[0]) + 0.5) * h
     assert h > 3 * 2 * THIN_DX and not np.any((centres >= 0) & (centres <= 2 * THIN_DX))
     stats = field.solve()
-    assert stats["thin_faces"] > 0 and field.solid_face_flux() == 0.0
+    assert stats["thin_faces"] > 0  # no air through them: WindField.NoAirPassesAClosedFace (C++)
     speed = lambda p: float(np.linalg.norm(field.velocity([p])[0]))  # noqa: E731
     lee, upwind, side = speed((0.3, 0.0, 0.4)), speed((-1.5, 0.0, 0.4)), speed((0.3, 1.7, 0.4))
     print(f"thin wall (cell {h:.3f} m): {stats['thin_faces']} faces closed; speed at z = 0.4 m: lee (0.3 m "
@@ -123,21 +118,6 @@ def test_uniform_wind_stays_uniform_without_obstacles():
     pts = np.random.default_rng(0).uniform([-3, -3, 0.5], [3, 3, 2.0], size=(200, 3))
     expected = 2.0 * np.array([np.cos(np.radians(30)), np.sin(np.radians(30)), 0.0])
     assert np.abs(field.velocity(pts) - expected).max() < 1e-3
-
-
-def test_package_in_uniform_wind_lands_displaced_by_the_drift():
-    # A thin floor that holds no wind-cell centre leaves the wind uniform: the case the formula is for.
-    dx, r, vt, u, start_z = 0.05, 0.05, 1.0, 1.5, 3.0
-    floor = slab((-10, -3, -0.02), (10, 3, 0.0), "floor")
-    solid = snowbuild.scan_convert([floor], dx, half_width=snowbuild.required_half_width(r, dx))
-    s = settings(radius=r, terminal_speed=vt, wind_speed=u, wind_resolution=32)
-    assert snowbuild.WindField(solid, s).solve()["solid_cells"] == 0
-    for speed in (0.0, u):
-        s.wind_speed = speed
-        x, y, z = snowbuild.Simulation(solid, s).landing_point((0.0, 0.0, start_z), r)
-        drift = speed * (start_z - z) / vt
-        print(f"wind {speed} m/s: landed at x = {x:.3f} m, expected {drift:.3f} m")
-        assert x == pytest.approx(drift, abs=dx) and abs(y) < 1e-6 and z == pytest.approx(r, abs=0.25 * dx)
 
 
 def test_zero_wind_reproduces_still_air_exactly():

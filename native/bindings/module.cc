@@ -435,11 +435,6 @@ PYBIND11_MODULE(_core, m)
     m.def("shape_volume", [](double r, double h, double alpha) {
         return snow::ShapeFunction{r, h, alpha}.volume();
     }, py::arg("radius"), py::arg("height"), py::arg("alpha") = 0.8);
-    m.def("shape_profile", [](const py::array_t<double, py::array::forcecast>& d, double r, double h,
-                              double alpha) {
-        const snow::ShapeFunction f{r, h, alpha};
-        return py::array_t<double>(py::vectorize([&f](double x) { return f(x); })(d));
-    }, py::arg("d"), py::arg("radius"), py::arg("height"), py::arg("alpha") = 0.8);
     m.def("required_half_width", &snow::Simulation::requiredHalfWidth, py::arg("radius"),
           py::arg("voxel_size"));
     m.def("set_thread_count", &snow::setThreadCount, py::arg("n"));
@@ -489,8 +484,6 @@ PYBIND11_MODULE(_core, m)
             return py::make_tuple(o[0], o[1], o[2]);
         })
         .def("max_divergence", &snow::WindField::maxDivergence)
-        .def("solid_face_flux", &snow::WindField::maxClosedFaceFlux,
-             "Largest |velocity| on a closed face (of a solid cell, or one a thin solid closes): must be 0.")
         .def("closed_faces", [](const snow::WindField& w, int axis) {
             if (axis < 0 || axis > 2) throw py::value_error("axis must be 0, 1 or 2");
             const auto d = w.dims();
@@ -531,14 +524,6 @@ PYBIND11_MODULE(_core, m)
                                     openvdb::GridPtrVec(wind.begin(), wind.end()));
         }, py::arg("solid"), py::arg("surface"), py::arg("settings"), py::arg("frame"),
            py::arg("emission_carry"), py::arg("wind_state") = std::vector<FloatGrid::Ptr>())
-        .def("landing_point", [](snow::Simulation& sim, std::array<double, 3> start, double radius) {
-            openvdb::Vec3d p;
-            {
-                py::gil_scoped_release release;
-                p = sim.landingPoint(openvdb::Vec3d(start[0], start[1], start[2]), radius);
-            }
-            return py::make_tuple(p[0], p[1], p[2]);
-        }, py::arg("start"), py::arg("radius"))
         .def("wind_state", [](const snow::Simulation& sim) {
             std::vector<FloatGrid::Ptr> out;
             for (const auto& g : sim.windState()) out.push_back(openvdb::gridPtrCast<FloatGrid>(g));

@@ -105,9 +105,6 @@ def shape_volume(radius: float, height: float, alpha: float = 0.8) -> float:
 def shape_height(radius: float, theta: float, theta_aor: float) -> float:
     """h_AOR = r tan(theta - theta_AOR) clamped to [0, r]; angles in degrees."""
 
-def shape_profile(d: npt.ArrayLike, radius: float, height: float, alpha: float = 0.8) -> npt.NDArray[np.float64]:
-    """F_s(d): P(d) on [0, alpha r), L(d) on [alpha r, r], 0 beyond."""
-
 class BuildupSettings:
     """Every setting of a buildup run; metres, seconds, degrees C; Z up, gravity -Z."""
     temperature: float  # degrees C on [-35, 0]
@@ -144,8 +141,6 @@ class Simulation:
                 emission_carry: float, wind_state: list[LevelSet] = ...) -> "Simulation": ...
     def wind_state(self) -> list[LevelSet]:
         """Grids wind_x, wind_y, wind_z, wind_p, wind_solid to save with a frame (empty in still air)."""
-    def landing_point(self, start: tuple[float, float, float], radius: float) -> tuple[float, float, float]:
-        """Where a wind package dropped at start first touches phi_D (its centre): the flight model alone."""
     @property
     def frame(self) -> int: ...  # frames completed so far
     @property
@@ -179,8 +174,6 @@ class WindField:
     @property
     def origin(self) -> tuple[float, float, float]: ...
     def max_divergence(self) -> float: ...
-    def solid_face_flux(self) -> float:
-        """Largest |velocity| on a closed face (of a solid cell, or closed by a thin solid): 0."""
     def closed_faces(self, axis: int) -> "numpy.ndarray":
         """Booleans [i, j, k] over the faces normal to axis: True where no air passes."""
 

@@ -141,10 +141,7 @@ def frame_path(directory: str | os.PathLike, frame: int, ext: str = "vdb") -> st
 
 def band_half_width(radius: float, voxel_size: float) -> float:
     """Narrow-band half width in voxels, max(3, ceil(r / dx) + 2): collision needs |phi| <= r in the band."""
-    engine = getattr(_core, "required_half_width", None)
-    if engine is not None:
-        return float(engine(radius, voxel_size))
-    return float(max(3, math.ceil(radius / voxel_size) + 2))
+    return float(_core.required_half_width(radius, voxel_size))
 
 
 def _scalar(v: Any) -> bool:
@@ -367,7 +364,7 @@ class Bake:
             meta[f"time_{k}"] = float(v)
         # The wind field's state goes in a file of its own, so Blender's Volume object shows the snow
         # grids alone; a resumed bake warm-starts its next wind solve from it exactly as this one would.
-        wind = sim.wind_state() if hasattr(sim, "wind_state") else []
+        wind = sim.wind_state()
         if wind:
             _core.write_vdb(frame_path(self.directory, frame, "wind.vdb"), wind, {"frame": int(frame)})
         _core.write_vdb(frame_path(self.directory, frame, "vdb"), [surface, solid, snow], meta)
@@ -393,10 +390,6 @@ class Bake:
                 raise ValueError(f"frame range: {name} frame must be a whole number >= 0, got {v!r}")
         if last < first:
             raise ValueError(f"frame range {first}-{last} is empty; the last frame must be >= the first")
-        for cls_name in ("Simulation", "BuildupSettings"):
-            if not hasattr(_core, cls_name):
-                raise RuntimeError(f"this build of snowbuild has no buildup engine (snowbuild.{cls_name} is "
-                                   f"missing); rebuild it")
         os.makedirs(self.directory, exist_ok=True)
         k, frames = self._check_cache()
         result = BakeResult(first, last, [], k if k >= 0 else None)

@@ -609,7 +609,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         run.stats.timeDeposit += stage.lap();
 
         if (pending >= mSettings.bufferSize || run.queue.empty()) {
-            run.stats.reinitVoxels += std::int64_t(reinitialize(*work, changed));
+            run.stats.reinitVoxels += std::int64_t(reinitialize(*work, changed, interrupter));
             changed.clear();
             pending = 0;
             ++run.stats.batches;

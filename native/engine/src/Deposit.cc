@@ -138,7 +138,8 @@ MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, int 
     mLocal->setGridClass(openvdb::GRID_LEVEL_SET);
 }
 
-std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed)
+std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
+                                            Interrupter* interrupter)
 {
     using LeafT = openvdb::FloatTree::LeafNodeType;
     if (changed.tree().empty()) return 0;
@@ -172,9 +173,11 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
             local.addTile(1, origins[i], surface.tree().getValue(origins[i]), false);
         }
     }
-    openvdb::tools::LevelSetTracker<openvdb::FloatGrid> tracker(*mLocal);
+    openvdb::tools::LevelSetTracker<openvdb::FloatGrid, openvdb::util::NullInterrupter> tracker(*mLocal,
+                                                                                              interrupter);
     tracker.setNormCount(mIterations);
     tracker.normalize(&changed.tree());
+    throwIfCanceled(interrupter);
 
     // Back into phi_D, in parallel: each changed leaf is written by one task, and no leaf is added.
     openvdb::tree::LeafManager<const openvdb::MaskTree> changedLeaves(changed.tree());

@@ -4,6 +4,7 @@
 
 #include "Package.h"
 
+#include "snow/Interrupter.h"
 #include "snow/ShapeFunction.h"
 
 #include <openvdb/openvdb.h>
@@ -55,8 +56,10 @@ public:
     explicit MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations = 3);
 
     /// Re-initialize the voxels of @a surface in @a changed (which is grown and clipped in place) with
-    /// the pseudo-time steps given at construction; returns the number of voxels re-initialized.
-    std::size_t operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed);
+    /// the pseudo-time steps given at construction; returns the number of voxels re-initialized. Throws
+    /// Cancelled, with @a surface part-way re-initialized, when @a interrupter was canceled.
+    std::size_t operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
+                           Interrupter* interrupter = nullptr);
 
 private:
     openvdb::FloatGrid::Ptr mLocal;

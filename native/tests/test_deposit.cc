@@ -1,0 +1,109 @@
+// One deposit's raise of phi_D and the masked re-initialization of what deposits changed (Deposit.h).
+#include "TestMeshes.h"
+
+#include "Deposit.h"
+
+#include "snow/Error.h"
+#include "snow/Measure.h"
+#include "snow/ScanConvert.h"
+#include "snow/VdbFile.h"
+
+#include <openvdb/math/Stencils.h>
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+using namespace snow;
+using namespace snow::_internal;
+
+namespace {
+
+constexpr double kVoxel = 0.02;
+
+// A level top at z = 0 in a band wide enough for a package of 0.1 m, as the Simulation keeps it.
+openvdb::FloatGrid::Ptr ground()
+{
+    initializeOpenVdb();
+    ScanOptions o;
+    o.voxelSize = kVoxel;
+    o.halfWidthVoxels = 7.0;
+    return scanConvert({test::box({-1.0f, -1.0f, -0.3f}, {1.0f, 1.0f, 0.0f})}, o);
+}
+
+float at(const openvdb::FloatGrid& g, const openvdb::Vec3d& p)
+{
+    float v;
+    sampleWorld(g, &p, 1, &v);
+    return v;
+}
+
+DepositShape mound(double r, double h)
+{
+    DepositShape shape;
+    shape.centre = openvdb::Vec3d(0.0);
+    shape.normal = openvdb::Vec3d(0.0, 0.0, 1.0);
+    shape.profile = ShapeFunction{r, h, 0.8};
+    shape.floor = r;
+    return shape;
+}
+
+} // namespace
+
+TEST(Deposit, RaisesTheShapeAndAddsItsVolume)
+{
+    auto surface = ground();
+    const DepositShape shape = mound(0.1, 0.05);
+    const double measured = measureDeposit(*surface, shape);
+    openvdb::MaskGrid changed(false);
+    const double added = applyDeposit(*surface, changed, shape);
+    // The smeared Heaviside sees the profile to within a few per cent at 5 voxels a radius.
+    EXPECT_NEAR(measured, shape.profile.volume(), 0.05 * shape.profile.volume());
+    EXPECT_DOUBLE_EQ(added, measured);
+    const double top = shape.profile(0.0);  // the smoothing rounds the apex below h
+    EXPECT_NEAR(at(*surface, {0.0, 0.0, top}), 0.0, 0.25 * kVoxel);
+    EXPECT_NEAR(at(*surface, {0.3, 0.0, 0.05}), 0.05, 0.1 * kVoxel);       // untouched beyond r
+    EXPECT_GT(changed.tree().activeVoxelCount(), 0u);
+}
+
+TEST(Deposit, MaskedReinitializationRestoresDistanceOnlyWhereChanged)
+{
+    auto surface = ground();
+    openvdb::MaskGrid changed(false);
+    applyDeposit(*surface, changed, mound(0.1, 0.05));
+    const auto untouched = surface->deepCopy();
+    MaskedReinitializer reinitialize(*surface);
+    const std::size_t voxels = reinitialize(*surface, changed);
+    EXPECT_GE(voxels, changed.tree().activeVoxelCount() / 2);
+
+    // Inside the mask: a distance again (|grad phi| = 1 near the zero crossing). Outside: bit for bit.
+    double worst = 0.0;
+    std::size_t outsideChanged = 0, near = 0;
+    openvdb::math::GradStencil<openvdb::FloatGrid> stencil(*surface);
+    for (auto it = surface->tree().cbeginValueOn(); it; ++it) {
+        const openvdb::Coord ijk = it.getCoord();
+        if (changed.tree().isValueOn(ijk)) {
+            if (std::abs(*it) < 1.5 * kVoxel) {
+                stencil.moveTo(ijk);
+                worst = std::max(worst, std::abs(stencil.gradient().length() - 1.0));
+                ++near;
+            }
+        } else if (*it != untouched->tree().getValue(ijk)) {
+            ++outsideChanged;
+        }
+    }
+    EXPECT_GT(near, 50u);
+    EXPECT_LT(worst, 0.25);
+    EXPECT_EQ(outsideChanged, 0u);
+}
+
+TEST(Deposit, MaskedReinitializationCanBeCanceled)
+{
+    auto surface = ground();
+    openvdb::MaskGrid changed(false);
+    applyDeposit(*surface, changed, mound(0.1, 0.05));
+    Interrupter interrupter;
+    interrupter.cancel();
+    MaskedReinitializer reinitialize(*surface);
+    EXPECT_THROW(reinitialize(*surface, changed, &interrupter), Cancelled);
+}

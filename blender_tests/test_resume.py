@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 
 import snow_buildup  # noqa: E402
 from _support import check  # noqa: E402
-from snow_buildup import bake_job, baking, native  # noqa: E402
+from snow_buildup import bake_job, baking, geometry_watch, native  # noqa: E402
 
 DX = 0.06
 FRAMES = 5
@@ -91,12 +91,26 @@ def test_resume_uses_the_baked_objects_and_equals_the_whole_bake():
     check(baking.props(bpy.context.scene).volume_object.data.frame_duration == FRAMES + 1, "volume frames")
 
 
+def _panel_state():
+    """What the panel draws after the edits pause: the depsgraph handler saw them, the timer exported."""
+    bpy.context.view_layer.update()
+    geometry_watch.export_pending(force=True)
+    return baking.cache_info(bpy.context.scene)
+
+
 def test_resume_refuses_moved_geometry():
     _support.configure(STOPPED, voxel_size=DX, frame_end=FRAMES + 1)  # one more frame to bake
-    bpy.data.objects["Sphere"].location.x += 0.2
+    check(_panel_state().resumable, "the panel does not offer Resume for an unchanged scene")
+    sphere = bpy.data.objects["Sphere"]
+    sphere.location.x += 0.2
+    info = _panel_state()
+    print(f"     sphere moved: resumable {info.resumable}, the panel says: {info.mismatch}")
+    check(not info.resumable and "geometry changed" in info.mismatch, "the panel still offers Resume")
     _support.expect_operator_error(lambda: bpy.ops.snow_buildup.accumulate(resume=True), "different scene",
                                    "Free it")  # refused before the worker starts
     check(native.submodule("bake").cached_frames(STOPPED) == FRAMES, "the cache changed")
+    sphere.location.x -= 0.2
+    check(_panel_state().resumable, "moved back, the panel does not offer Resume again")
 
 
 snow_buildup.register()

@@ -20,11 +20,11 @@ _reloading = "native" in locals()
 import bpy  # noqa: E402
 
 # native.py loads the engine lazily, so a missing engine never stops the add-on from being enabled.
-from . import (native, settings_table, cache, bake_job, mesh_export, convert, material,  # noqa: E402
-               scene_import, properties, baking, operators, panel, preferences, cli)
+from . import (native, settings_table, cache, bake_job, mesh_export, geometry_watch, convert,  # noqa: E402
+               material, scene_import, properties, baking, operators, panel, preferences, cli)
 
-_modules = (native, settings_table, cache, bake_job, mesh_export, convert, material, scene_import, properties,
-            baking, operators, panel, preferences, cli)
+_modules = (native, settings_table, cache, bake_job, mesh_export, geometry_watch, convert, material, scene_import,
+            properties, baking, operators, panel, preferences, cli)
 if _reloading:
     import importlib
 
@@ -40,6 +40,7 @@ def register():
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object.append(operators.draw_object_menu)
+    geometry_watch.register()
     try:
         native.load()
     except native.NativeModuleError as error:
@@ -53,6 +54,7 @@ def unregister():
         job.cancel()
         job.wait(10.0)
     bpy.types.VIEW3D_MT_object.remove(operators.draw_object_menu)
+    geometry_watch.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     properties.unregister()

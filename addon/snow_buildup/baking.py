@@ -10,7 +10,7 @@ import tempfile
 
 import bpy
 
-from . import bake_job, cache, mesh_export, native, scene_import, settings_table
+from . import bake_job, cache, geometry_watch, mesh_export, native, scene_import, settings_table
 from .settings_table import GRID_OF_OUTPUT
 
 
@@ -72,9 +72,10 @@ def frame0_filepath(scene):
 # ---- cache state ---------------------------------------------------------------------------------------
 
 def cache_info(scene):
-    """snowbuild.bake.CacheState of this scene's cache for its current settings (the geometry is compared
-    when a bake starts, once the objects are exported)."""
-    return cache.inspect(cache_directory(scene), bake_settings(scene))
+    """snowbuild.bake.CacheState of this scene's cache for its current settings and, once
+    geometry_watch knows it, the geometry of the objects it was baked from: the panel offers Resume only
+    where the bake will accept it."""
+    return cache.inspect(cache_directory(scene), bake_settings(scene), geometry_watch.digest(scene))
 
 
 def is_locked(scene):
@@ -122,6 +123,7 @@ def prepare(context, resume=False):
                          f"or choose another Cache directory")
     job = bake_job.BakeJob(exported.meshes, settings, directory, exported.digest)
     _remember_objects(scene, exported.objects)
+    geometry_watch.remember(scene, exported.digest)
     return job, exported.warnings
 
 

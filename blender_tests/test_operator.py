@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import stat
 import sys
 import tempfile
 
@@ -66,14 +67,31 @@ def test_second_run_shows_the_rewritten_file():
     check(len([o for o in bpy.data.objects if o.type == "VOLUME"]) == 1, "a second Volume object")
 
 
-def test_unsaved_blend_relative_path_goes_to_temp():
+def test_unsaved_blend_relative_path_goes_to_a_private_temp_folder():
     path = operators.output_path("//snow_buildup/x.vdb")
-    check(path == os.path.join(tempfile.gettempdir(), "snow_buildup", "x.vdb"), path)
+    private = os.path.join(tempfile.gettempdir(), f"snow_buildup-{os.getuid()}")
+    check(path == os.path.join(private, "snow_buildup", "x.vdb"), path)
+    st = os.lstat(private)
+    check(stat.S_ISDIR(st.st_mode) and st.st_mode & 0o777 == 0o700 and st.st_uid == os.getuid(),
+          f"{private}: mode {oct(st.st_mode)}")
+    # A planted link (or another user's folder) under that name is refused, not followed.
+    os.rename(private, private + ".saved")
+    try:
+        os.symlink(OUT, private)
+        try:
+            operators.output_path("//snow_buildup/x.vdb")
+            raise AssertionError("a planted link was followed")
+        except ValueError as error:
+            check("not a private folder of yours" in str(error), str(error))
+        finally:
+            os.remove(private)
+    finally:
+        os.rename(private + ".saved", private)
 
 
 snow_buildup.register()
 try:
     _support.run(test_convert_selected, test_second_run_shows_the_rewritten_file,
-                 test_unsaved_blend_relative_path_goes_to_temp)
+                 test_unsaved_blend_relative_path_goes_to_a_private_temp_folder)
 finally:
     shutil.rmtree(OUT, ignore_errors=True)

@@ -6,6 +6,7 @@ shows at scene frame Start - 1 + n, so with Start = 1 (the default) file number 
 """
 
 import os
+import stat
 import tempfile
 
 import bpy
@@ -47,10 +48,26 @@ def bake_settings(scene):
 
 
 def output_path(filepath):
-    """Absolute path for ``filepath``; '//' means the temporary folder while the .blend is unsaved."""
+    """Absolute path for ``filepath``; '//' means this user's private temporary folder while the .blend is
+    unsaved (private_temp_directory())."""
     if filepath.startswith("//") and not bpy.data.filepath:
-        return os.path.normpath(os.path.join(tempfile.gettempdir(), filepath[2:]))
+        return os.path.normpath(os.path.join(private_temp_directory(), filepath[2:]))
     return os.path.normpath(os.path.abspath(bpy.path.abspath(filepath)))
+
+
+def private_temp_directory():
+    """``$TMPDIR/snow_buildup-<uid>``, mode 0700 and this user's: never a shared fixed path another user
+    could plant links in. ValueError when something else already has that name."""
+    path = os.path.join(tempfile.gettempdir(), f"snow_buildup-{os.getuid()}")
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        pass
+    st = os.lstat(path)
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
+        raise ValueError(f"{path} is not a private folder of yours (a link, another user's, or open to others); "
+                         f"remove it, or save the .blend or set a Cache directory")
+    return path
 
 
 def cache_directory(scene):

@@ -447,11 +447,11 @@ PYBIND11_MODULE(_core, m)
         }), py::arg("solid"), py::arg("settings"), py::arg("surface") = nullptr,
            "The wind field a Simulation of this solid solves: its domain around phi_S, its solid cells "
            "those of surface (phi_D; the solid itself when not given).")
-        .def("solve", [](snow::WindField& w) {
+        .def("solve", [](snow::WindField& w, snow::Interrupter* interrupter) {
             snow::WindSolveStats st;
             {
                 py::gil_scoped_release release;
-                st = w.solve();
+                st = w.solve(interrupter);
             }
             py::dict d;
             d["iterations"] = st.iterations;
@@ -463,9 +463,16 @@ PYBIND11_MODULE(_core, m)
             d["thin_faces"] = st.thinFaces;
             d["seconds"] = st.seconds;
             return d;
-        })
+        }, py::arg("interrupter") = nullptr)
         .def("velocity", [](const snow::WindField& w, const py::object& points) {
             const auto pts = toPoints(points, "points");
+            for (size_t i = 0; i < pts.size(); ++i) {
+                const auto& p = pts[i];
+                if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+                    throw py::value_error("points: row " + std::to_string(i) + " has a NaN or infinite "
+                                          "coordinate; the wind is defined at finite points only");
+                }
+            }
             py::array_t<double> out({py::ssize_t(pts.size()), py::ssize_t(3)});
             auto v = out.mutable_unchecked<2>();
             for (size_t i = 0; i < pts.size(); ++i) {

@@ -165,7 +165,8 @@ class WindField:
     def __init__(self, solid: LevelSet, settings: BuildupSettings, surface: Optional[LevelSet] = None) -> None:
         """The field a Simulation of `solid` solves: its domain around phi_S, its solid cells those of
         `surface` (phi_D; the solid itself when not given)."""
-    def solve(self) -> dict[str, float | int | bool]: ...
+    def solve(self, interrupter: Optional[Interrupter] = None) -> dict[str, float | int | bool]:
+        """Solve to a steady state; GIL released; raises Cancelled soon after interrupter.cancel()."""
     def velocity(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
     @property
     def cell_size(self) -> float: ...

@@ -11,11 +11,17 @@ of snowfall):
   file metadata ``frame``, ``emission_carry``, ``scene_digest``, ``half_width``, every setting but
   ``frames`` as ``setting_<name>``, every statistic of the frame as ``stat_<name>`` and the timings as
   ``time_<name>`` (scalars only).
-* ``snow_NNNN.json``: ``{"format": "snowbuild-frame", "version": 1, "frame", "settings", "statistics",
-  "timings", "emission_carry", "scene_digest", "snowbuild_version"}``.
+* ``snow_NNNN.json``: ``{"format": "snowbuild-frame", "version": 2, "frame", "settings", "statistics",
+  "timings", "emission_carry", "scene_digest", "half_width", "files", "snowbuild_version"}``; ``files``
+  binds the frame's VDBs (``{"vdb": {"size", "sha256"}, "wind.vdb": ...}``), so a VDB swapped or damaged
+  under a frame's name is refused, naming it, and never deleted by :func:`free`.
+* ``snow_cache.lock``, while a bake or a free writes the directory: held (flock) by it alone, so a second
+  one is refused with :class:`CacheBusy` naming the holder's PID. The kernel drops it when its holder
+  dies, and the next bake takes it over.
 
-Both are written atomically (a temporary file renamed into place), the VDB first: a frame whose JSON
-exists is complete. A bake into a directory that already holds frames 0..k of the same scene and settings
+Both frame files are written whole or not at all (an O_EXCL | O_NOFOLLOW temporary, fsync'ed, read back,
+renamed into place), the VDB first: a frame whose JSON exists is complete. A full disk or a file-size
+limit is an OSError naming the file, and nothing is renamed into place. A bake into a directory that already holds frames 0..k of the same scene and settings
 continues at k + 1 from frame k's grids; one with different settings or geometry is refused (bake into a
 new directory or :func:`free` the cache first). Frames between the cache's last one and the first frame
 asked for are baked and written too: frame N needs frames 1..N-1 first, and the cache stays contiguous.
@@ -35,11 +41,14 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 
 from . import _core
+from . import cache_files
+from .cache_files import CacheBusy
 from .scene import MAX_FRAMES, Scene, buildup_settings, validate_settings
 
 __all__ = [
     "Bake",
     "BakeResult",
+    "CacheBusy",
     "CacheMismatch",
     "CacheState",
     "Progress",
@@ -52,7 +61,7 @@ __all__ = [
 ]
 
 FORMAT = "snowbuild-frame"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: "files" binds each frame's VDBs (size, sha256)
 _OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json|wind\.vdb)(\.tmp\d+)?$")
 # Settings that say which frames to bake, not what a frame holds: not compared on resume.
 _NOT_COMPARED = ("frames",)
@@ -161,17 +170,7 @@ def _json_safe(v: Any) -> Any:
 
 
 def _write_json_atomic(path: str, data: Mapping[str, Any]) -> None:
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(_json_safe(data), f, indent=1, sort_keys=True, allow_nan=False)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    cache_files.write_json_atomic(path, _json_safe(data))
 
 
 def _read_frame_json(path: str) -> Optional[dict[str, Any]]:
@@ -205,9 +204,32 @@ def _cached(directory: str) -> tuple[int, dict[int, dict[str, Any]]]:
         if data is not None and data.get("frame") == n:
             frames[n] = data
     k = -1
-    while (k + 1) in frames and os.path.isfile(frame_path(directory, k + 1, "vdb")):
+    while (k + 1) in frames and _frame_files_present(directory, k + 1, frames[k + 1]):
         k += 1
     return k, frames
+
+
+def _frame_files_present(directory: str, n: int, data: Mapping[str, Any]) -> bool:
+    path = frame_path(directory, n, "vdb")
+    return os.path.isfile(path) and not os.path.islink(path)
+
+
+def _verify_frame_files(directory: str, n: int, data: Mapping[str, Any], digest: bool) -> None:
+    """Refuse, naming the file, a VDB of frame n that is not the one the bake wrote (swapped, damaged):
+    its size, and with ``digest`` its sha256, against the binding in the frame's JSON. Never deleted or
+    overwritten: it may be someone's file."""
+    files = data.get("files")
+    if not isinstance(files, Mapping):  # a version-1 frame binds nothing
+        return
+    for kind, expected in sorted(files.items()):
+        if not isinstance(expected, Mapping):
+            continue
+        path = frame_path(directory, n, kind)
+        why = cache_files.binding_differs(path, expected, digest=digest)
+        if why:
+            raise CacheMismatch(f"{path} is not the file this bake wrote for frame {n} ({why}): it was "
+                                f"replaced or damaged. Move it away to re-bake from frame {max(n - 1, 0)}, "
+                                f"or bake into a new directory")
 
 
 def cached_frames(directory: str | os.PathLike) -> int:
@@ -218,7 +240,9 @@ def cached_frames(directory: str | os.PathLike) -> int:
 def free(directory: str | os.PathLike) -> list[str]:
     """Delete the files a bake wrote in `directory` (snow_NNNN.vdb/.json and their temporaries), nothing else.
 
-    Returns the paths removed. The directory itself and any other file in it are left alone.
+    Returns the paths removed. The directory itself and any other file in it are left alone, and so is a
+    VDB that its frame's JSON says is not the one the bake wrote (another size: a file put there by
+    someone else). Raises CacheBusy while a bake writes the directory.
     """
     directory = os.fspath(directory)
     removed: list[str] = []
@@ -226,14 +250,28 @@ def free(directory: str | os.PathLike) -> list[str]:
         names = sorted(os.listdir(directory))
     except FileNotFoundError:
         return removed
-    for name in names:
-        if not _OWN_FILE.match(name):
-            continue
-        path = os.path.join(directory, name)
-        if os.path.isfile(path) or os.path.islink(path):
-            os.remove(path)
-            removed.append(path)
+    _, frames = _cached(directory)
+    with cache_files.CacheLock(directory):
+        for name in names:
+            m = _OWN_FILE.match(name)
+            if not m:
+                continue
+            path = os.path.join(directory, name)
+            binding = (frames.get(int(m.group(1)), {}).get("files") or {}).get(m.group(2))
+            if not m.group(3) and isinstance(binding, Mapping) and \
+                    cache_files.binding_differs(path, binding, digest=False) not in ("", "missing"):
+                continue
+            if os.path.isfile(path) or os.path.islink(path):
+                os.remove(path)
+                removed.append(path)
     return removed
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.remove(path)
+    except OSError:
+        pass
 
 
 def _differences(cached: Mapping[str, Any], now: Mapping[str, Any]) -> str:
@@ -347,6 +385,13 @@ class Bake:
             raise CacheMismatch(f"{mismatch}; bake into a new directory or free this cache first")
         return k, frames
 
+    def _remove_stale_temporaries(self) -> None:
+        """Temporaries of a killed bake (snow_NNNN.vdb.tmpPID): with the lock held, none is being written."""
+        for name in os.listdir(self.directory):
+            m = _OWN_FILE.match(name)
+            if m and m.group(3):
+                _remove_quietly(os.path.join(self.directory, name))
+
     def _write_frame(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> None:
         t0 = time.perf_counter()
         surface, solid, snow = sim.surface, sim.solid, sim.snow_layer()
@@ -365,14 +410,17 @@ class Bake:
         # The wind field's state goes in a file of its own, so Blender's Volume object shows the snow
         # grids alone; a resumed bake warm-starts its next wind solve from it exactly as this one would.
         wind = sim.wind_state()
+        files = {}
         if wind:
             _core.write_vdb(frame_path(self.directory, frame, "wind.vdb"), wind, {"frame": int(frame)})
+            files["wind.vdb"] = cache_files.file_binding(frame_path(self.directory, frame, "wind.vdb"))
         _core.write_vdb(frame_path(self.directory, frame, "vdb"), [surface, solid, snow], meta)
+        files["vdb"] = cache_files.file_binding(frame_path(self.directory, frame, "vdb"))
         timings = dict(timings, write_seconds=time.perf_counter() - t0)
         _write_json_atomic(frame_path(self.directory, frame, "json"), {
             "format": FORMAT, "version": FORMAT_VERSION, "frame": int(frame), "settings": _compared(self.settings),
             "statistics": dict(stats), "timings": timings, "emission_carry": carry,
-            "scene_digest": self.digest, "half_width": self.half_width,
+            "scene_digest": self.digest, "half_width": self.half_width, "files": files,
             "snowbuild_version": _core.__version__,
         })
 
@@ -380,8 +428,9 @@ class Bake:
         """Make frames first..last exist in the directory (last defaults to settings['frames']).
 
         Returns a BakeResult; a canceled bake returns one with canceled=True (nothing is raised for it).
-        Raises CacheMismatch (a ValueError) when the directory holds another bake, ValueError for bad
-        settings, OSError when the directory cannot be written, RuntimeError without the buildup engine.
+        Raises CacheMismatch (a ValueError) when the directory holds another bake or a frame's VDB is not
+        the one the bake wrote, CacheBusy when another bake is writing the directory, ValueError for bad
+        settings, OSError when a file cannot be written (a full disk included).
         """
         if last is None:
             last = int(self.settings.get("frames", 0))
@@ -391,7 +440,15 @@ class Bake:
         if last < first:
             raise ValueError(f"frame range {first}-{last} is empty; the last frame must be >= the first")
         os.makedirs(self.directory, exist_ok=True)
+        with cache_files.CacheLock(self.directory):
+            return self._run_locked(first, last)
+
+    def _run_locked(self, first: int, last: int) -> BakeResult:
+        """run() while this bake holds the directory's lock: nothing else writes there meanwhile."""
+        self._remove_stale_temporaries()
         k, frames = self._check_cache()
+        for n in range(k + 1):
+            _verify_frame_files(self.directory, n, frames[n], digest=n == k)  # frame k is read back
         result = BakeResult(first, last, [], k if k >= 0 else None)
         if k >= last:
             result.message = f"frames {first}-{last} are already in {self.directory}"

@@ -453,21 +453,46 @@ Simulation::Simulation(openvdb::FloatGrid::Ptr solid, openvdb::FloatGrid::Ptr su
     }
 }
 
-std::shared_ptr<WindField> Simulation::updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats) const
+std::shared_ptr<WindField> Simulation::updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats,
+                                                   Interrupter* interrupter) const
 {
     if (mSettings.wind.speed <= 0.0) return nullptr;
     auto wind = mWind ? std::make_shared<WindField>(*mWind)
                       : std::make_shared<WindField>(WindField::sceneBounds(*mSolid), mSettings.wind);
     // Re-solved, warm-started from the last field, only when snow changed which cells are solid.
     if (wind->classify(surface) || !wind->solved()) {
-        stats.wind = wind->solve();
+        stats.wind = wind->solve(interrupter);
         stats.windSolved = true;
     }
     return wind;
 }
 
+namespace _internal {
+
+// Marks a Simulation busy for one call; a second concurrent call throws Busy instead of interleaving.
+class RunningCall
+{
+public:
+    RunningCall(std::atomic<bool>& running, const char* what) : mRunning(running)
+    {
+        if (mRunning.exchange(true)) {
+            throw Busy(std::string("this Simulation is already running a frame in another thread; ") + what +
+                       " waits for it (run one Simulation per thread, or call it from one thread)");
+        }
+    }
+    ~RunningCall() { mRunning.store(false); }
+    RunningCall(const RunningCall&) = delete;
+    RunningCall& operator=(const RunningCall&) = delete;
+
+private:
+    std::atomic<bool>& mRunning;
+};
+
+} // namespace _internal
+
 openvdb::Vec3d Simulation::landingPoint(const openvdb::Vec3d& start, double radius)
 {
+    const _internal::RunningCall running(*mRunning, "landingPoint()");
     FrameStats ignored;
     mWind = updatedWind(*mSurface, ignored);
     TraceContext context;
@@ -528,6 +553,7 @@ void Simulation::checkGrids() const
 
 FrameStats Simulation::runFrame(Interrupter* interrupter)
 {
+    const _internal::RunningCall running(*mRunning, "runFrame()");
     Stopwatch total, stage;
     throwIfCanceled(interrupter, 0);
     openvdb::FloatGrid::Ptr work = mSurface->deepCopy();  // a cancel leaves mSurface untouched
@@ -542,7 +568,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     run.context.voxelSize = dx;
 
     // On a copy, so a cancel leaves the field of the last complete frame.
-    std::shared_ptr<WindField> wind = updatedWind(*work, run.stats);
+    std::shared_ptr<WindField> wind = updatedWind(*work, run.stats, interrupter);
     run.context.wind = wind.get();
     stage.lap();  // the solve is timed by itself (stats.wind.seconds), not as emission
 

@@ -428,6 +428,7 @@ int WindField::project(Accuracy accuracy)
     double rz = deterministicSum(n, [&](std::size_t u) { return r[u] * z[u]; });
     int it = 0;
     while (std::sqrt(rr) > target && it < 1000) {
+        if (it % 8 == 0) throwIfCanceled(mInterrupter);
         ++it;
         apply(p, q);
         const double alpha = rz / deterministicSum(n, [&](std::size_t u) { return p[u] * q[u]; });
@@ -478,15 +479,20 @@ double WindField::maxDivergence() const
     }) / mSettings.speed;
 }
 
-WindSolveStats WindField::solve()
+WindSolveStats WindField::solve(Interrupter* interrupter)
 {
     const auto start = std::chrono::steady_clock::now();
     WindSolveStats stats;
+    struct Polled {  // project() polls the interrupter of the solve running, and only of that one
+        Interrupter*& slot;
+        ~Polled() { slot = nullptr; }
+    } polled{mInterrupter = interrupter};
     resetFixedFaces();
     if (mSettings.speed > 0.0) {
         stats.pressureIterations += project(Accuracy::Rough);  // first: potential flow around the solids
         const int iterations = mSolved ? mSettings.maxResolveIterations : mSettings.maxIterations;
         for (int it = 0; it < iterations; ++it) {
+            throwIfCanceled(interrupter);
             const std::vector<float> before[3] = {mFace[0], mFace[1], mFace[2]};
             double fastest = mSettings.speed;
             for (int axis = 0; axis < 3; ++axis) {

@@ -7,6 +7,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 
@@ -121,7 +122,8 @@ public:
 private:
     void checkGrids() const;
     /// A copy of the wind field, re-classified against @a surface and re-solved if that changed.
-    std::shared_ptr<WindField> updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats) const;
+    std::shared_ptr<WindField> updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats,
+                                           Interrupter* interrupter = nullptr) const;
 
     openvdb::FloatGrid::Ptr mSolid;
     openvdb::FloatGrid::Ptr mSurface;
@@ -130,6 +132,9 @@ private:
     double mCarry = 0.0;
     std::shared_ptr<WindField> mWind;  ///< null in still air
     double mSurfaceVolume = 0.0;       ///< V(phi_D) after the last complete frame
+    /// Set while runFrame() or landingPoint() runs: a second call from another thread is refused, not
+    /// interleaved (each would advance the same frame). Held by pointer so the Simulation stays movable.
+    std::unique_ptr<std::atomic<bool>> mRunning = std::make_unique<std::atomic<bool>>(false);
 };
 
 /// Limit TBB's worker threads for all following engine calls; 0 restores the default (all cores).

@@ -28,6 +28,14 @@ public:
     using std::runtime_error::runtime_error;
 };
 
+/// An object already running a long call was asked to start another (one Simulation frame at a time).
+/// Maps to RuntimeError.
+class Busy : public std::runtime_error
+{
+public:
+    using std::runtime_error::runtime_error;
+};
+
 /// The caller asked a long operation to stop (see Interrupter). Maps to snowbuild.Cancelled.
 class Cancelled : public std::runtime_error
 {

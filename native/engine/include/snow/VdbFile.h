@@ -13,9 +13,12 @@ const char* projectVersion();
 /// Make sure OpenVDB's grid and metadata types are registered (idempotent, thread-safe).
 void initializeOpenVdb();
 
-/// Write @a grids with file-level @a meta to @a path atomically: a temporary file in the same directory,
-/// then a rename, so a reader never sees a half-written file. Adds "snowbuild_version" to the metadata.
-/// Throws FileError with the path and the system's reason.
+/// Write @a grids with file-level @a meta to @a path so that a file under that name is always whole:
+/// the bytes go to a temporary created with O_EXCL | O_NOFOLLOW in the same directory (never a link or
+/// a file planted there), are fsync'ed, checked for size and read back with every grid, and only then
+/// renamed into place (the directory synced too). Adds "snowbuild_version" to the metadata. Throws
+/// FileError naming the file and the system's reason (a full disk and a file-size limit say so), and
+/// leaves nothing behind.
 void writeVdbAtomic(const std::string& path, const openvdb::GridPtrVec& grids,
                     const openvdb::MetaMap& meta);
 

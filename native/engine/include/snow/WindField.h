@@ -4,6 +4,8 @@
 // state and re-solved, warm-started, when snow changes which cells are solid or which faces are closed.
 #pragma once
 
+#include "snow/Interrupter.h"
+
 #include <openvdb/openvdb.h>
 
 #include <cstdint>
@@ -59,8 +61,9 @@ public:
     bool classify(const openvdb::FloatGrid& surface);
 
     /// Iterate semi-Lagrangian advection and pressure projection from the current field (a warm start
-    /// after the first solve) until the change per iteration falls below the tolerance.
-    WindSolveStats solve();
+    /// after the first solve) until the change per iteration falls below the tolerance. Throws Cancelled
+    /// within a few pressure iterations of @a interrupter being canceled, the field left part-way.
+    WindSolveStats solve(Interrupter* interrupter = nullptr);
 
     /// Air velocity at a world point (m/s): trilinear in the staggered components.
     openvdb::Vec3d velocity(const openvdb::Vec3d& p) const;
@@ -137,6 +140,7 @@ private:
     std::shared_ptr<const _internal::PressureSystem> mSystem;
     std::vector<float> mPressure;
     bool mSolved = false;
+    Interrupter* mInterrupter = nullptr;  ///< of the solve() running, polled by project()
 };
 
 } // namespace snow

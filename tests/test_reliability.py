@@ -1,0 +1,249 @@
+"""Hardening: no frame lost or corrupted by a failed write, a second bake, a planted link or a swapped
+file; a wind solve stops within a second of a cancel; one Simulation refuses a second thread.
+
+Each case failed before the fix it covers (see the closing note of the hardening issue)."""
+
+import os
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import snowbuild
+from snowbuild import bake, cache_files, scene
+
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+SCENE = os.path.join(DATA, "box_on_plane.json")  # frame 0 is ~260 kB, later frames ~320-350 kB
+
+
+def run_cli(*args, limit_bytes=None, timeout=120):
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return subprocess.run([sys.executable, "-m", "snowbuild", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, preexec_fn=limit if limit_bytes else None)
+
+
+def readable_frames(directory):
+    """Frames whose JSON and VDB are both there; each VDB must read back with its three grids."""
+    names = set(os.listdir(directory))
+    frames = sorted(int(n[5:9]) for n in names if n.endswith(".json") and n.startswith("snow_"))
+    for n in frames:
+        grids, _ = snowbuild.read_vdb(os.path.join(directory, f"snow_{n:04d}.vdb"))
+        assert set(grids) == {"surface", "solid", "snow"}
+    return frames
+
+
+def test_a_file_size_limit_fails_the_bake_and_leaves_only_whole_frames(tmp_path):
+    out = tmp_path / "cache"
+    limited = run_cli("run", SCENE, "--out", out, limit_bytes=300_000)
+    print(limited.stderr.strip())
+    assert limited.returncode == 2
+    assert "snow_0001.vdb" in limited.stderr and "File too large" in limited.stderr
+    assert readable_frames(out) == [0]
+    assert not [n for n in os.listdir(out) if ".tmp" in n or n.endswith(".lock")]
+    # With the limit gone the bake resumes from the frame that was whole.
+    again = run_cli("run", SCENE, "--out", out)
+    assert again.returncode == 0, again.stderr
+    assert "resuming after frame 0" in again.stdout
+    assert readable_frames(out) == [0, 1, 2, 3]
+
+
+def test_planted_links_at_temporary_names_are_never_followed(tmp_path):
+    out, victim = tmp_path / "cache", tmp_path / "victim.txt"
+    out.mkdir()
+    victim.write_text("precious")
+    pid = os.getpid()  # the bake below runs in this process, so these are its temporaries' names
+    for frame in range(4):
+        for kind in ("vdb", "json"):
+            os.symlink(victim, out / f"snow_{frame:04d}.{kind}.tmp{pid}")
+    sc = scene.load_scene(SCENE)
+    result = bake.Bake.from_scene(sc, out).run(1, 3)
+    assert result.written == [0, 1, 2, 3]
+    assert victim.read_text() == "precious"
+    assert readable_frames(out) == [0, 1, 2, 3]
+    assert not any(os.path.islink(out / n) for n in os.listdir(out))
+    # The engine's own writer, called directly with a link at its temporary name, does not follow it.
+    target = out / "direct.vdb"
+    os.symlink(victim, f"{target}.tmp{pid}")
+    snowbuild.write_vdb(str(target), [snowbuild.read_vdb(str(out / "snow_0000.vdb"))[0]["solid"]])
+    assert victim.read_text() == "precious" and not os.path.islink(f"{target}.tmp{pid}")
+
+
+HOLD_LOCK = """
+import sys, time
+from snowbuild import cache_files
+with cache_files.CacheLock(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_a_second_bake_is_refused_with_the_holders_pid_and_a_dead_holders_lock_is_taken_over(tmp_path):
+    out = tmp_path / "cache"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        second = run_cli("run", SCENE, "--out", out)
+        print(second.stderr.strip())
+        assert second.returncode == 2
+        assert f"being written by process {holder.pid}" in second.stderr
+        assert not [n for n in os.listdir(out) if n.startswith("snow_0")]
+        freed = run_cli("free", out)
+        assert freed.returncode == 2 and f"process {holder.pid}" in freed.stderr
+    finally:
+        holder.send_signal(signal.SIGKILL)  # as a crash would: no clean-up runs
+        holder.wait()
+        holder.stdout.close()
+    third = run_cli("run", SCENE, "--out", out)
+    assert third.returncode == 0, third.stderr
+    assert readable_frames(out) == [0, 1, 2, 3]
+
+
+@pytest.fixture()
+def baked(tmp_path):
+    out = tmp_path / "cache"
+    proc = run_cli("run", SCENE, "--out", out, "--frames", "1-3")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+@pytest.mark.parametrize("damage", ["copy of frame 1", "one byte changed"])
+def test_a_swapped_or_damaged_vdb_is_refused_naming_it_and_never_deleted(baked, damage):
+    out = baked
+    victim = out / "snow_0003.vdb"
+    if damage == "copy of frame 1":
+        shutil.copyfile(out / "snow_0001.vdb", victim)
+    else:
+        data = bytearray(victim.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        victim.write_bytes(bytes(data))
+    before = victim.read_bytes()
+    resumed = run_cli("run", SCENE, "--out", out, "--frames", "1-4")
+    print(resumed.stderr.strip())
+    assert resumed.returncode == 2
+    assert "snow_0003.vdb is not the file this bake wrote for frame 3" in resumed.stderr
+    assert "Move it away" in resumed.stderr
+    assert victim.read_bytes() == before and not (out / "snow_0004.json").exists()
+    freed = run_cli("free", out)
+    assert freed.returncode == 0, freed.stderr
+    kept = sorted(os.listdir(out))
+    if damage == "copy of frame 1":  # another size: provably not the bake's file, so free keeps it
+        assert kept == ["snow_0003.vdb"] and victim.read_bytes() == before
+    else:  # same size: free goes by size alone (it must stay quick) and removes it
+        assert kept == []
+
+
+def test_the_next_bake_removes_a_killed_bakes_temporaries(baked):
+    out = baked
+    for name in ("snow_0004.vdb.tmp99999", "snow_0004.json.tmp99999", "snow_0002.wind.vdb.tmp1"):
+        (out / name).write_bytes(b"partial")
+    proc = run_cli("run", SCENE, "--out", out, "--frames", "1-4")
+    assert proc.returncode == 0, proc.stderr
+    assert not [n for n in os.listdir(out) if ".tmp" in n]
+    assert readable_frames(out) == [0, 1, 2, 3, 4]
+
+
+def test_a_failed_json_write_leaves_no_file_and_names_the_path(tmp_path, monkeypatch):
+    path = str(tmp_path / "snow_0000.json")
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    with pytest.raises(OSError, match=r"cannot write .*snow_0000\.json: No space left on device"):
+        cache_files.write_json_atomic(path, {"frame": 0})
+    assert os.listdir(tmp_path) == []
+
+
+def slab(lo, hi, name):
+    v = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])], float)
+    q = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]])
+    return snowbuild.Mesh(name, v, quads=q)
+
+
+def test_a_wind_solve_stops_within_a_second_of_a_cancel():
+    solid = snowbuild.scan_convert([slab((-2, -2, -0.2), (2, 2, 0.0), "ground"),
+                                    slab((-0.3, -0.3, 0.0), (0.3, 0.3, 1.0), "tower")], 0.05, half_width=3)
+    s = snowbuild.BuildupSettings()
+    s.wind_speed, s.wind_resolution, s.wind_tolerance, s.wind_max_iterations = 3.0, 96, 1e-4, 1000
+    field = snowbuild.WindField(solid, s)
+    interrupter = snowbuild.Interrupter()
+    outcome = {}
+
+    def solve():
+        try:
+            field.solve(interrupter)
+            outcome["result"] = "finished"
+        except snowbuild.Cancelled:
+            outcome["result"] = "canceled"
+        outcome["at"] = time.perf_counter()
+
+    worker = threading.Thread(target=solve)
+    worker.start()
+    time.sleep(1.0)
+    asked = time.perf_counter()
+    interrupter.cancel()
+    worker.join(30)
+    print(f"wind solve at 96 cells: {outcome.get('result')} {outcome.get('at', 0) - asked:.3f} s after the cancel")
+    assert outcome.get("result") == "canceled"
+    assert outcome["at"] - asked < 1.0
+
+
+def test_one_simulation_refuses_a_second_thread():
+    solid = snowbuild.scan_convert([slab((-0.5, -0.5, -0.2), (0.5, 0.5, 0.0), "ground")], 0.025, half_width=4)
+    s = snowbuild.BuildupSettings()
+    s.radius, s.snowfall = 0.05, 0.05
+    sim = snowbuild.Simulation(solid, s)
+    errors, barrier = [], threading.Barrier(2)
+
+    def frame():
+        barrier.wait()
+        try:
+            sim.run_frame()
+        except RuntimeError as error:
+            errors.append(str(error))
+
+    threads = [threading.Thread(target=frame) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    # Either the second call was refused, or (rarely) the first had finished before it began.
+    assert sim.frame == 2 - len(errors)
+    assert all("already running a frame in another thread" in e for e in errors)
+    refused = 0
+    for _ in range(5):  # make the overlap certain at least once: start the second call mid-frame
+        started = threading.Event()
+
+        def slow_frame():
+            started.set()
+            sim.run_frame()
+
+        t = threading.Thread(target=slow_frame)
+        t.start()
+        started.wait()
+        time.sleep(0.002)
+        try:
+            sim.run_frame()
+        except RuntimeError as error:
+            assert "already running a frame" in str(error)
+            refused += 1
+        t.join()
+    assert refused >= 1
+
+
+def test_wind_velocity_at_a_nan_point_is_a_value_error():
+    solid = snowbuild.scan_convert([slab((-1, -1, -0.2), (1, 1, 0.0), "ground")], 0.1, half_width=3)
+    s = snowbuild.BuildupSettings()
+    s.wind_speed, s.wind_resolution = 1.0, 16
+    field = snowbuild.WindField(solid, s)
+    field.solve()
+    with pytest.raises(ValueError, match="row 1 has a NaN or infinite coordinate"):
+        field.velocity([[0, 0, 1], [np.nan, 0, 0]])

@@ -131,13 +131,22 @@ Vec3d objectEdgeDirection(const Vec3d& x, double radius, double dx, SurfaceProbe
 {
     const double here = supportBelow(x, 8.0 * radius, dx, solid).depth;
     if (!std::isfinite(here)) return Vec3d(0.0);
+    // The mean of the open directions, not the first one found: they form an arc about the edge's
+    // outward normal, and a scan from a random start mostly enters the arc at one end, off that normal
+    // by up to the arc's half width (90 degrees right at the edge). Along a tilted plate's side edge
+    // such a heading runs partly up or down the slope instead of level across it (see holdHeading).
     const double start = 2.0 * M_PI * random.uniform();
+    Vec3d first(0.0), sum(0.0);
     for (int k = 0; k < 16; ++k) {
         const double a = start + 2.0 * M_PI * k / 16;
         const Vec3d u(std::cos(a), std::sin(a), 0.0);
-        if (!std::isfinite(supportBelow(x + u * radius, here + 2.0 * radius, dx, solid).depth)) return u;
+        if (!std::isfinite(supportBelow(x + u * radius, here + 2.0 * radius, dx, solid).depth)) {
+            if (first.lengthSqr() == 0.0) first = u;
+            sum += u;
+        }
     }
-    return Vec3d(0.0);
+    // Open all round but for a narrow ridge (a thin wall's top): no mean to speak of; the first found.
+    return sum.length() > 0.25 ? sum / sum.length() : first;
 }
 
 bool findHoldSite(const Vec3d& xs, const Vec3d& n, double r, double dx, SurfaceProbe& probe, Random& random,

@@ -81,11 +81,12 @@ struct Support
 Support supportBelow(openvdb::Vec3d x, double reach, double voxelSize, SurfaceProbe& solid);
 
 /// The horizontal unit direction from @a x towards an edge of the object that holds the snow there:
-/// the first (of 16, from a random start) in which, @a radius away, no object lies within two radii
-/// below the one under @a x; zero where there is none (on ground, on a sphere's cap). It looks at the
-/// objects, not at the snow: the snow's own shape (the shoulder where it rounds off at a plate's edge,
-/// the flank of a mound) does not count, so going away from an edge never climbs a mound. (Looking at
-/// phi_D instead, remainders piled up into 30 cm mounds on a level plate under 12 cm of snow.)
+/// the mean of the directions (16, from a random start) in which, @a radius away, no object lies
+/// within two radii below the one under @a x; zero where there is none (on ground, on a sphere's cap).
+/// It looks at the objects, not at the snow: the snow's own shape (the shoulder where it rounds off at
+/// a plate's edge, the flank of a mound) does not count, so going away from an edge never climbs a
+/// mound. (Looking at phi_D instead, remainders piled up into 30 cm mounds on a level plate under 12 cm
+/// of snow.)
 openvdb::Vec3d objectEdgeDirection(const openvdb::Vec3d& x, double radius, double voxelSize,
                                    SurfaceProbe& solid, Random& random);
 

@@ -233,6 +233,22 @@ DepositShape holdDeposit(const FrameRun& run, const Package& p, DepositSite& sit
     return shapeFor(fits, stableHeight(fits.radius));
 }
 
+/// How steeply (degrees, negative downhill) the way inwards from an edge, -@a edge, climbs on the object
+/// at @a at, whose support is @a below; 90 where there is no object or no slope to read. An object's
+/// slope alone overstates it: across a tilted plate, away from its side edges, the way is level however
+/// steep the plate.
+double inwardClimb(SurfaceProbe& solid, const Vec3d& at, const Support& below, const Vec3d& edge)
+{
+    if (!std::isfinite(below.slope)) return 90.0;
+    Vec3d g;
+    solid.valueAndGradient(at - Vec3d(0, 0, below.depth), g);
+    const double len = g.length();
+    if (len < 1e-9) return 90.0;
+    const Vec3d m = g / len, along = -edge - m * m.dot(-edge);  // -edge in the object's tangent plane
+    const double l = along.length();
+    return l > 1e-6 ? std::asin(std::clamp(along.z() / l, -1.0, 1.0)) * 180.0 / M_PI : 90.0;
+}
+
 /// Where DepositDomain::Hold sends a remainder from @a site: away from an edge of the object beneath,
 /// else downhill.
 ///
@@ -244,7 +260,12 @@ DepositShape holdDeposit(const FrameRun& run, const Package& p, DepositSite& sit
 /// radius in is no steeper than kHoldInwardSlope and kHoldInwardMargin inside the limit: the plate
 /// then keeps 98% (88%), a 35 degree one 90% instead of 71%. On a steeper object inwards is uphill on
 /// a face with no more room: remainders climbed it dozens of times each, a 64.6 degree plate kept no
-/// more and the Figure 9 cap's 1-voxel layer ended 5 degrees shorter. Elsewhere: down the tangent
+/// more and the Figure 9 cap's 1-voxel layer ended 5 degrees shorter. What limits that is the climb
+/// of the way inwards (inwardClimb), not the object's slope: from a tilted plate's side edges the way
+/// in is level. Judged by the slope, the side strips of steep plates sent their remainders down the
+/// strip and over the low edge; they lost 13% of the layer where a ramp at the limit loses 4% (64.6
+/// degrees at -5 C) / 8% (47.3 at -15 C). Going in there too, those plates keep 66.0% / 59.4% instead
+/// of 61.9% / 56.6% (35 degrees: 92.9% / 71.4% instead of 90.5% / 70.5%). Elsewhere: down the tangent
 /// plane where it slopes (by more than a quarter voxel across the domain), else towards the lowest part
 /// of the surface round the domain's rim (a hollow), on ground level all round nowhere (zero): it
 /// deposits again where it is. Never in a random direction.
@@ -259,9 +280,9 @@ openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, Surface
     const Vec3d edge = objectEdgeDirection(site.surfacePoint, R, dx, solid, random);
     if (edge.lengthSqr() > 0.0) {
         const Vec3d inwards = site.surfacePoint - edge * R;
-        const double slope = supportBelow(inwards, 8.0 * R, dx, solid).slope;
+        const Support below = supportBelow(inwards, 8.0 * R, dx, solid);
         const double steepest = std::min(kHoldInwardSlope, 90.0 - run.context.angleOfRepose - kHoldInwardMargin);
-        if (slope <= steepest) return -edge;  // false for NaN
+        if (below.slope <= steepest || inwardClimb(solid, inwards, below, edge) <= steepest) return -edge;
     }
     if (tilted) return down / tilt;
     return dropDirection(site.surfacePoint, n, R, dx, probe, random);

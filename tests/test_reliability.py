@@ -247,3 +247,128 @@ def test_wind_velocity_at_a_nan_point_is_a_value_error():
     field.solve()
     with pytest.raises(ValueError, match="row 1 has a NaN or infinite coordinate"):
         field.velocity([[0, 0, 1], [np.nan, 0, 0]])
+
+
+# ---- bad input: a clear message (exit 2), never a traceback -----------------------------------------------
+
+BAD_SCENES = [
+    ("lone surrogate in a name", '{"objects": [{"name": "a\\udc80", "primitive": "box"}]}', "not valid text"),
+    ("matrix scale 1e300", '{"objects": [{"name": "a", "primitive": "box", "matrix": '
+     '[[1e300,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]}', "beyond the 1e+09"),
+    ("1e300 as an integer", '{"objects": [{"name": "a", "primitive": "box"}], "settings": {"seed": 1e300}}',
+     "'seed' is 1e+300 but"),
+    ("36-digit integer", '{"objects": [{"name": "a", "primitive": "box"}], "settings": {"buffer_size": '
+     '100000000000000000000000000000000000}}', "'buffer_size' is 1e+35 but"),
+    ("duplicate keys", '{"objects": [{"name": "a", "primitive": "box"}], "settings": {"seed": 1, "seed": 2}}',
+     "given twice"),
+    ("radius 200", '{"objects": [{"name": "a", "primitive": "box"}], "settings": {"radius": 200}}',
+     "'radius' is 200.0 but must be on"),
+    ("max_steps 1", '{"objects": [{"name": "a", "primitive": "box"}], "settings": {"max_steps": 1}}',
+     "'max_steps' is 1 but must be on"),
+]
+
+
+@pytest.mark.parametrize("case, text, fragment", BAD_SCENES, ids=[c[0] for c in BAD_SCENES])
+def test_bad_scene_files_are_refused_by_check_before_any_work(tmp_path, case, text, fragment):
+    path = tmp_path / "scene.json"
+    path.write_text(text)
+    proc = run_cli("check", path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert fragment in proc.stderr, proc.stderr
+    assert len(proc.stderr) < 600
+
+
+BAD_MESHES = [
+    ("degenerate only", "flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", "has no area"),
+    ("OFF with more faces than its header", "few.off",
+     "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 0 1 3\n3 0 2 3\n3 1 2 3\n", "more data lines follow"),
+    ("a directory", "adir.obj", None, "not a regular file"),
+]
+
+
+@pytest.mark.parametrize("case, name, text, fragment", BAD_MESHES, ids=[c[0] for c in BAD_MESHES])
+def test_bad_mesh_files_are_refused_naming_them(tmp_path, case, name, text, fragment):
+    if text is None:
+        (tmp_path / name).mkdir()
+    else:
+        (tmp_path / name).write_text(text)
+    (tmp_path / "scene.json").write_text(f'{{"objects": [{{"name": "thing", "mesh": "{name}"}}]}}')
+    proc = run_cli("run", tmp_path / "scene.json", "--out", tmp_path / "out")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert fragment in proc.stderr and ("'thing'" in proc.stderr or name in proc.stderr), proc.stderr
+
+
+def test_out_that_is_a_file_says_so(tmp_path):
+    (tmp_path / "afile").write_text("mine")
+    proc = run_cli("run", SCENE, "--out", tmp_path / "afile")
+    assert proc.returncode == 2 and "is a file, not a directory" in proc.stderr
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
+FUZZ = r"""
+import os, random, resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+from snowbuild import scene
+seeds, work, count = sys.argv[1], sys.argv[2], int(sys.argv[3])
+rng = random.Random(20261215)
+inputs = {n: open(os.path.join(seeds, n), "rb").read() for n in sorted(os.listdir(seeds))}
+def mutate(data):
+    data = bytearray(data)
+    for _ in range(rng.randint(1, 8)):
+        op, i = rng.random(), rng.randrange(max(1, len(data)))
+        if op < 0.3 and data:
+            data[i] = rng.randrange(256)
+        elif op < 0.5:
+            data[i:i] = rng.choice([b"-", b"9" * rng.randint(1, 40), b"nan", b"\x00", b"\n", b"1e308", b" -1"])
+        elif op < 0.7 and data:
+            del data[i:i + rng.randint(1, 16)]
+        elif op < 0.85:
+            data = data[:i]
+        else:
+            data[i:i] = data[i:i + rng.randint(1, 64)]
+    return bytes(data)
+outcomes = {"ok": 0, "refused": 0}
+for k in range(count):
+    name = rng.choice(sorted(inputs))
+    ext = os.path.splitext(name)[1]
+    mesh = os.path.join(work, "mesh" + ext) if ext != ".json" else None
+    if mesh:
+        open(mesh, "wb").write(mutate(inputs[name]))
+        text = ('{"objects": [{"name": "m", "mesh": "mesh%s"}], "settings": {"voxel_size": 0.05}}' % ext).encode()
+    else:
+        text = mutate(inputs[name])
+    open(os.path.join(work, "scene.json"), "wb").write(text)
+    try:
+        sc = scene.load_scene(os.path.join(work, "scene.json"))
+        sc.meshes()
+        outcomes["ok"] += 1
+    except (ValueError, OSError) as error:
+        assert len(str(error)) < 2000, f"case {k}: a message of {len(str(error))} characters"
+        outcomes["refused"] += 1
+print(outcomes)
+"""
+
+
+def test_fuzzed_scene_and_mesh_files_end_in_a_scene_or_a_clear_error(tmp_path):
+    seeds, work = tmp_path / "seeds", tmp_path / "work"
+    seeds.mkdir()
+    work.mkdir()
+    shutil.copyfile(os.path.join(DATA, "pyramid.off"), seeds / "pyramid.off")
+    shutil.copyfile(SCENE, seeds / "scene.json")
+    v, _, q = scene.box_mesh(1.0, 1.0, 1.0)
+    (seeds / "box.obj").write_text("".join(f"v {x} {y} {z}\n" for x, y, z in v) +
+                                   "".join("f " + " ".join(str(i + 1) for i in f) + "\n" for f in q))
+    (seeds / "box.ply").write_text("ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\n"
+                                   "property float z\nelement face 6\nproperty list uchar int vertex_indices\n"
+                                   "end_header\n" + "".join(f"{x} {y} {z}\n" for x, y, z in v) +
+                                   "".join("4 " + " ".join(map(str, f)) + "\n" for f in q))
+    before = set(os.listdir(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", FUZZ, str(seeds), str(work), "2000"], capture_output=True,
+                          text=True, timeout=600)
+    print(proc.stdout.strip())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    outcomes = eval(proc.stdout.strip().splitlines()[-1])  # noqa: S307 (our own child's dict)
+    assert outcomes["ok"] + outcomes["refused"] == 2000 and outcomes["refused"] > 500
+    assert set(os.listdir(tmp_path)) == before and sorted(os.listdir(work)) == ["mesh.obj", "mesh.off",
+                                                                              "mesh.ply", "scene.json"]

@@ -439,6 +439,8 @@ class Bake:
                 raise ValueError(f"frame range: {name} frame must be a whole number >= 0, got {v!r}")
         if last < first:
             raise ValueError(f"frame range {first}-{last} is empty; the last frame must be >= the first")
+        if os.path.lexists(self.directory) and not os.path.isdir(self.directory):
+            raise ValueError(f"{self.directory} is a file, not a directory; give a directory for the frames")
         os.makedirs(self.directory, exist_ok=True)
         with cache_files.CacheLock(self.directory):
             return self._run_locked(first, last)

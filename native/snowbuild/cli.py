@@ -27,6 +27,7 @@ from . import bake as _bake
 from . import scene as _scene
 
 PROG = "snowbuild"
+MAX_MESSAGE = 500  # characters of an error message
 
 
 class UserError(Exception):
@@ -181,5 +182,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 130
     except (UserError, ValueError, OSError, RuntimeError) as e:
         msg = " ".join(str(e).split()) or type(e).__name__
+        if len(msg) > MAX_MESSAGE:  # never pages of a file or a number: the start says what is wrong
+            msg = msg[:MAX_MESSAGE - 20] + " ... (message cut)"
         print(f"{PROG}: error: {msg}", file=sys.stderr)
         return 2

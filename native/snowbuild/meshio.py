@@ -225,6 +225,10 @@ def read_off(path: str | os.PathLike) -> MeshArrays:
         have = len(lines) - pos
         raise _fail(path, f"the header announces {nv} vertices and {nf} faces but the file has only "
                           f"{have} data lines after it")
+    if len(lines) - pos > nv + nf:
+        extra = len(lines) - pos - nv - nf
+        raise _fail(path, f"the header announces {nv} vertices and {nf} faces but {extra} more data lines "
+                          f"follow them; fix the counts (or the file was cut and joined)", lines[pos + nv + nf][0])
     verts = np.empty((nv, 3), dtype=np.float64)
     vlines = []
     for k in range(nv):

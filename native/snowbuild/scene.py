@@ -76,6 +76,9 @@ __all__ = [
 # unit and doc come from there, so this module, the command line, the add-on's panel and SCENE_FORMAT.md
 # cannot disagree with the engine (tests/test_settings_schema.py holds the copies to it).
 MAX_FRAMES = 1_000_000  # the last frame a bake may reach, from a scene file or a command line
+# Metres: a world coordinate must stay far inside float32 (the engine's vertices) and the grids' index range.
+MAX_COORDINATE = 1e9
+MAX_SCENE_FILE_BYTES = 16 << 20
 _SCENE_ROWS = (
     {"name": "voxel_size", "kind": "float", "default": 0.02, "min": 1e-4, "max": 10.0, "unit": "m",
      "doc": "voxel edge of the level sets", "cached": True, "choices": (), "range": "[0.0001, 10] m"},
@@ -124,6 +127,13 @@ def _check_value(key: str, value: Any, kind: str, where: str) -> float | int:
     return float(value)
 
 
+def short_number(v: Any) -> str:
+    """A number as a message prints it: a 300-digit integer as 1e+300, not digit by digit."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**15:
+        return f"{float(v):.6g}" if abs(v) < 10**308 else "a number with more than 300 digits"
+    return repr(v)
+
+
 def validate_settings(settings: Mapping[str, Any], where: str = "settings",
                       fill_defaults: bool = True) -> dict[str, Any]:
     """Check a settings mapping against settings_schema() and return a clean dict (ints as int, floats as
@@ -145,7 +155,7 @@ def validate_settings(settings: Mapping[str, Any], where: str = "settings",
             continue
         v = _check_value(key, value, row["kind"], where)
         if not row["min"] <= v <= row["max"]:
-            raise ValueError(f"{where}: setting '{key}' is {v!r} but must be on {row['range']}")
+            raise ValueError(f"{where}: setting '{key}' is {short_number(v)} but must be on {row['range']}")
         out[key] = v
     if fill_defaults:
         out = {key: out.get(key, row["default"]) for key, row in rows.items()}
@@ -259,6 +269,9 @@ def _matrix(where: str, value: Any) -> np.ndarray:
     if not np.allclose(m[3], [0, 0, 0, 1], atol=1e-12):
         raise ValueError(f"{where}: 'matrix' must be affine: its last row must be [0, 0, 0, 1] (translation goes "
                          f"in the last column), got {m[3].tolist()}")
+    if np.abs(m).max() > MAX_COORDINATE:
+        raise ValueError(f"{where}: 'matrix' has an entry of {np.abs(m).max():.3g}, beyond the {MAX_COORDINATE:g} "
+                         f"the engine can place (metres); scale and move the object by less")
     det = float(np.linalg.det(m[:3, :3]))
     scale = float(np.abs(m[:3, :3]).max())
     if scale == 0.0 or abs(det) <= 1e-12 * scale**3:
@@ -288,6 +301,10 @@ class SceneObject:
 
     def mesh(self):
         v, t, q = self.world_arrays()
+        reach = float(np.abs(v).max()) if len(v) else 0.0
+        if not np.isfinite(reach) or reach > MAX_COORDINATE:
+            raise ValueError(f"object '{self.name}': its matrix puts vertices {reach:.3g} m from the origin, beyond "
+                             f"the {MAX_COORDINATE:g} m the engine can place; bring it nearer the origin")
         return _core.Mesh(self.name, v, t if len(t) else None, q if len(q) else None)
 
 
@@ -335,6 +352,13 @@ def _load_object(index: int, obj: Any, base_dir: str, where_file: str, names: se
     name = obj.get("name")
     if not isinstance(name, str) or not name.strip():
         raise ValueError(f"{where_file}: objects[{index}] needs a non-empty 'name' string")
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError(f"{where_file}: objects[{index}]'s name {name.encode('utf-8', 'replace').decode()!r} is "
+                         f"not valid text (it holds a lone surrogate, an escape such as \\udc80); rename it") from None
+    if len(name) > 256:
+        raise ValueError(f"{where_file}: objects[{index}]'s name is {len(name)} characters long; keep it to 256")
     where = f"{where_file}: object '{name}'"
     if name in names:
         raise ValueError(f"{where}: the name is used twice; give each object its own name")
@@ -357,9 +381,12 @@ def _load_object(index: int, obj: Any, base_dir: str, where_file: str, names: se
             raise ValueError(f"{where}: 'mesh' must be a file path string, got {rel!r}")
         path = rel if os.path.isabs(rel) else os.path.join(base_dir, rel)
         path = os.path.normpath(path)
-        if not os.path.isfile(path):
+        if not os.path.exists(path):
             raise ValueError(f"{where}: mesh file {path!r} does not exist; fix the path ('mesh' paths are "
                              f"relative to the scene file's folder)")
+        if not os.path.isfile(path):
+            raise ValueError(f"{where}: mesh file {path!r} is not a regular file (a directory, a device or a "
+                             f"pipe); give the path of an .obj, .ply or .off file")
         try:
             v, t, q = meshio.read_mesh(path)
         except ValueError as e:
@@ -399,9 +426,29 @@ def scene_from_dict(data: Any, base_dir: str = ".", path: str | None = None) -> 
     return Scene(objects, settings, path)
 
 
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _refuse_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """JSON allows a key twice and the last would win silently: a scene file that does it is refused."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key[:80])
+        out[key] = value
+    return out
+
+
 def load_scene(path: str | os.PathLike) -> Scene:
     """Read and validate a scene file (JSON); raises ValueError (bad contents) or OSError (unreadable)."""
     path = os.fspath(path)
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise ValueError(f"scene file {path!r} is not a regular file (a directory, a device or a pipe)")
+    if os.path.isfile(path) and os.path.getsize(path) > MAX_SCENE_FILE_BYTES:
+        raise ValueError(f"scene file {path!r} is {os.path.getsize(path) / 2**20:.0f} MiB; a scene file lists "
+                         f"objects and settings (meshes go in their own files), at most "
+                         f"{MAX_SCENE_FILE_BYTES // 2**20} MiB")
     try:
         with open(path, "rb") as f:
             text = f.read().decode("utf-8")
@@ -410,7 +457,9 @@ def load_scene(path: str | os.PathLike) -> Scene:
     except UnicodeDecodeError as e:
         raise ValueError(f"{path}: not a text (UTF-8) file: {e}") from None
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_refuse_duplicate_keys)
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}:{e.lineno}:{e.colno}: not valid JSON: {e.msg}") from None
+    except _DuplicateKey as e:
+        raise ValueError(f"{path}: the key {str(e)!r} is given twice in one object; keep one") from None
     return scene_from_dict(data, os.path.dirname(os.path.abspath(path)), path)

@@ -46,6 +46,13 @@ void validateMesh(const Mesh& mesh)
     }
     checkIndices(mesh, mesh.triangles, 3, "triangle");
     checkIndices(mesh, mesh.quads, 4, "quad");
+    // Only degenerate faces (all corners on a line or a point): scan conversion would make a blob of
+    // the band around them, snow on something that is not there.
+    if (!(surfaceArea(mesh) > 0.0)) {
+        throw InvalidInput("mesh " + quoted(mesh) + " has no area: each of its " +
+            std::to_string(mesh.triangles.size() + mesh.quads.size()) + " faces is degenerate (its corners "
+            "lie on a line or a point); fix the mesh or leave it out");
+    }
 }
 
 MeshTopology analyzeTopology(const Mesh& mesh)

@@ -75,6 +75,9 @@ def test_failures_exit_non_zero():
         (("--frames", "1-1000000000"), 2, "at most 1000000"),
         (("--temperature", "5"), 2, "out of range"),
         (("--voxel-size", "abc"), 2, "invalid float"),
+        (("--voxel-size", "nan"), 2, "--voxel-size must be a finite number"),
+        (("--seed", "99999999999"), 2, "--seed 99999999999 is out of range"),
+        (("--cache", ""), 2, "--cache: give a directory"),
         (("--cache", os.path.join(BLEND, "x")), 1, "cannot write the cache directory"),
     )
     for args, code, fragment in cases:
@@ -85,8 +88,24 @@ def test_failures_exit_non_zero():
     check(native.submodule("bake").cached_frames(CACHE) == 4, "a failing run changed the cache")
 
 
+def test_skipped_objects_are_reported_before_the_bake():
+    blend = os.path.join(TMP, "with_curve.blend")
+    _support.snow_scene()
+    curve = _support.link(bpy.data.objects.new("Path", bpy.data.curves.new("Path", "CURVE")))
+    _support.configure("//curve_cache/", voxel_size=0.08, radius=0.1, frame_end=2)
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    run = _cli("--objects", f"Ground,Sphere,{curve.name}", blend=blend)
+    lines = _lines(run)
+    check(run.returncode == 0, f"exit {run.returncode}\n{run.stdout}\n{run.stderr}")
+    warning = next((i for i, line in enumerate(lines) if "skipped 'Path'" in line), None)
+    first_frame = next((i for i, line in enumerate(lines) if line.startswith("Snow: frame 1/")), None)
+    print(f"     warning at line {warning}, frame 1 at line {first_frame}")
+    check(warning is not None and first_frame is not None and warning < first_frame, "\n".join(lines))
+
+
 snow_buildup.register()
 try:
-    _support.run(test_headless_bake_and_save, test_second_session_resumes, test_failures_exit_non_zero)
+    _support.run(test_headless_bake_and_save, test_second_session_resumes, test_failures_exit_non_zero,
+                 test_skipped_objects_are_reported_before_the_bake)
 finally:
     shutil.rmtree(TMP, ignore_errors=True)

@@ -154,7 +154,7 @@ def _remember_objects(scene, objects):
 
 
 def run_blocking(context, resume=False, on_progress=None):
-    """Bake in this thread (execute(), the command line); returns (job, warnings) and shows the frames."""
+    """Bake in this thread (the operator's execute()); returns (job, warnings) and shows the frames."""
     job, warnings = prepare(context, resume)
     job.run(on_progress)
     finish(context.scene, job)

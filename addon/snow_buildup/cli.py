@@ -16,6 +16,7 @@ finished so far stay in the cache). The add-on is registered if it is not enable
 """
 
 import argparse
+import math
 import sys
 
 import bpy
@@ -100,7 +101,9 @@ def _apply_options(scene, args):
             p.frame_start, p.frame_end = native.submodule("bake").parse_frames(args.frames)
         except ValueError as error:
             raise UsageError(str(error)) from None
-    if args.cache:
+    if args.cache is not None:
+        if not args.cache.strip():
+            raise UsageError("--cache: give a directory, e.g. //snow_cache/ (next to the .blend)")
         p.cache_directory = args.cache
     if args.output:
         p.output = args.output.upper()
@@ -108,11 +111,17 @@ def _apply_options(scene, args):
         value = getattr(args, s.name, None)
         if value is None:
             continue
+        option = f"--{s.name.replace('_', '-')}"
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UsageError(f"{option} must be a finite number, got {value}")
         wanted = settings_table.property_value(s, value)
-        setattr(p, s.name, wanted)
+        try:
+            setattr(p, s.name, wanted)
+        except (TypeError, ValueError, OverflowError):  # an int past what Blender's property holds
+            raise UsageError(f"{option} {value} is out of range for {s.label}") from None
         # Blender clamps a property to its range without a word; say so instead of baking something else.
         if s.kind != "enum" and abs(getattr(p, s.name) - wanted) > 1e-6 * (1 + abs(wanted)):
-            raise UsageError(f"--{s.name.replace('_', '-')} {value:g} is out of range for {s.label}")
+            raise UsageError(f"{option} {value:g} is out of range for {s.label}")
 
 
 def _select(context, names):
@@ -139,12 +148,14 @@ def _bake(args):
     _say(f"Snow: {'resuming' if resume else 'baking'} scene frames {baking.props(scene).frame_start}-"
          f"{baking.props(scene).frame_end} into {baking.cache_directory(scene)} ({cache.frame_range_text(info)})")
     try:
-        job, warnings = baking.run_blocking(context, resume, on_progress=_print_progress)
+        job, warnings = baking.prepare(context, resume)
     except (ValueError, RuntimeError, OSError) as error:
         _error(f"Snow: {error}")
         return 1
-    for warning in warnings:
+    for warning in warnings:  # before the bake, which may take long: a skipped object is news now
         _say(f"Snow: warning: {warning}")
+    job.run(_print_progress)
+    baking.finish(scene, job)
     level, text = job.outcome()
     _say(text)
     if isinstance(job.error, KeyboardInterrupt):

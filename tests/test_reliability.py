@@ -372,3 +372,23 @@ def test_fuzzed_scene_and_mesh_files_end_in_a_scene_or_a_clear_error(tmp_path):
     assert outcomes["ok"] + outcomes["refused"] == 2000 and outcomes["refused"] > 500
     assert set(os.listdir(tmp_path)) == before and sorted(os.listdir(work)) == ["mesh.obj", "mesh.off",
                                                                               "mesh.ply", "scene.json"]
+
+
+# ---- memory and time: refused with the estimate before they are spent --------------------------------------
+
+@pytest.mark.parametrize("case, objects, settings, fragment", [
+    ("a 100 m package radius on a tiny scene", '[{"name": "crate", "primitive": "box", "size": 0.3}]',
+     '{"radius": 100, "voxel_size": 0.04}', "over the memory budget"),
+    ("objects 3000 km apart", '[{"name": "ground", "primitive": "plane", "size": 1}, {"name": "crate", '
+     '"primitive": "box", "size": 0.3, "matrix": [[1,0,0,3e6],[0,1,0,0],[0,0,1,0.2],[0,0,0,1]]}]',
+     '{"voxel_size": 0.04, "radius": 0.05}', "snow packages"),
+])
+def test_runaway_scenes_are_refused_with_the_estimate(tmp_path, case, objects, settings, fragment):
+    path = tmp_path / "scene.json"
+    path.write_text(f'{{"objects": {objects}, "settings": {settings}}}')
+    started = time.perf_counter()
+    proc = run_cli("run", path, "--out", tmp_path / "out", "--frames", "1")
+    seconds = time.perf_counter() - started
+    print(f"{case}: exit {proc.returncode} after {seconds:.1f} s: {proc.stderr.strip()}")
+    assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -18,6 +18,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <deque>
 #include <mutex>
 #include <string>
@@ -621,6 +622,12 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
 
     const double vPackage = packageVolume(mSettings);
     const double wanted = mSettings.snowfall * patchX * patchY / vPackage + mCarry;
+    if (!(wanted <= double(kMaxPackagesPerFrame))) {
+        char patch[96];
+        std::snprintf(patch, sizeof patch, "%.3g snow packages over a %.4g x %.4g m patch", wanted, patchX, patchY);
+        throw ResourceLimit("this frame would emit " + std::string(patch) + ", more than the " + std::to_string(kMaxPackagesPerFrame) + " a frame may hold; use a larger "
+            "package radius or less snowfall per frame, or keep the objects closer together");
+    }
     const std::int64_t count = std::int64_t(std::floor(wanted));
     const double carry = wanted - double(count);
     Random random(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)));

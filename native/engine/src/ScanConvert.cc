@@ -120,7 +120,10 @@ std::size_t estimateScanBytes(const std::vector<Mesh>& meshes, const ScanOptions
     const double bandVoxels = 2.0 * options.halfWidthVoxels + _internal::kLeafPaddingVoxels;
     for (const Mesh& mesh : meshes) {
         const double faceVoxels = surfaceArea(mesh) / (options.voxelSize * options.voxelSize);
-        bytes += faceVoxels * bandVoxels * _internal::kBytesPerBandVoxel;
+        // Area times band thickness is the band of a large surface; a band wider than the object also
+        // fills a ball of its half width around it (Steiner's formula), which the area term misses.
+        const double ballVoxels = 4.0 / 3.0 * M_PI * std::pow(options.halfWidthVoxels, 3.0);
+        bytes += (faceVoxels * bandVoxels + ballVoxels) * _internal::kBytesPerBandVoxel;
     }
     return bytes > double(std::numeric_limits<std::size_t>::max()) ?
         std::numeric_limits<std::size_t>::max() : std::size_t(bytes);

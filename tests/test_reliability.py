@@ -392,3 +392,18 @@ def test_runaway_scenes_are_refused_with_the_estimate(tmp_path, case, objects, s
     print(f"{case}: exit {proc.returncode} after {seconds:.1f} s: {proc.stderr.strip()}")
     assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("radius", [1.0, 1.08, 1.5, 2.0])
+def test_a_band_of_the_required_width_is_accepted_despite_float_rounding(radius):
+    dx = 0.04
+    solid = snowbuild.scan_convert([slab((-0.2, -0.2, -0.2), (0.2, 0.2, 0.0), "crate")], dx,
+                                   half_width=snowbuild.required_half_width(radius, dx))
+    s = snowbuild.BuildupSettings()
+    s.radius = radius
+    assert snowbuild.Simulation(solid, s).frame == 0
+
+
+def test_a_huge_unsigned_index_is_reported_as_it_is():
+    with pytest.raises(ValueError, match="has index 9223372036854775808, outside the vertex array"):
+        snowbuild.Mesh("m", np.zeros((3, 3)), np.array([[0, 1, 2**63]], dtype=np.uint64))

@@ -71,18 +71,27 @@ std::vector<FaceT> toFaces(const py::object& obj, const std::string& what)
     if (a.dtype().kind() != 'i' && a.dtype().kind() != 'u') {
         throw snow::InvalidInput(what + " must be an integer array, got dtype " + dtypeName(a));
     }
-    auto values = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
-    auto view = values.unchecked<2>();
-    faces.resize(size_t(view.shape(0)));
-    for (py::ssize_t f = 0; f < view.shape(0); ++f) {
-        for (int c = 0; c < Corners; ++c) {
-            const long long index = view(f, c);
-            if (index < 0 || index > 0xFFFFFFFELL) {
-                throw snow::InvalidInput(what + ": face " + std::to_string(f) + " has index " +
-                                         std::to_string(index) + ", outside the vertex array");
+    // Unsigned indices are read as unsigned: 2^63 is a huge index, not a negative one.
+    auto copy = [&](auto tag) {
+        using T = decltype(tag);
+        auto values = py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(a);
+        auto view = values.template unchecked<2>();
+        faces.resize(size_t(view.shape(0)));
+        for (py::ssize_t f = 0; f < view.shape(0); ++f) {
+            for (int c = 0; c < Corners; ++c) {
+                const T index = view(f, c);
+                if (index < 0 || static_cast<unsigned long long>(index) > 0xFFFFFFFEULL) {
+                    throw snow::InvalidInput(what + ": face " + std::to_string(f) + " has index " +
+                                             std::to_string(index) + ", outside the vertex array");
+                }
+                faces[size_t(f)][c] = openvdb::Index32(index);
             }
-            faces[size_t(f)][c] = openvdb::Index32(index);
         }
+    };
+    if (a.dtype().kind() == 'u') {
+        copy(static_cast<unsigned long long>(0));
+    } else {
+        copy(static_cast<long long>(0));
     }
     return faces;
 }

@@ -477,8 +477,10 @@ class Bake:
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
             else:
                 frame = 0
+                estimate = _core.estimate_scan_bytes(self.meshes, self.settings["voxel_size"], self.half_width)
                 self._emit("scan", 0, last, message=f"scan-converting {len(self.meshes)} objects at voxel "
-                                                    f"size {self.settings['voxel_size']:g} m")
+                                                    f"size {self.settings['voxel_size']:g} m (up to about "
+                                                    f"{estimate / 2**20:.0f} MiB)")
                 t0 = time.perf_counter()
                 solid = _core.scan_convert(self.meshes, self.settings["voxel_size"], self.half_width,
                                            interrupter=self.interrupter)

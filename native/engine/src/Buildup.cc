@@ -565,7 +565,8 @@ void Simulation::checkGrids() const
     const double dx = mSolid->voxelSize()[0];
     const double have = mSolid->background() / dx;
     const double need = requiredHalfWidth(mSettings.radius, dx);
-    if (have + 1e-6 < need) {
+    // The background is a float: r / dx + 2 voxels of it can read a few millionths of a voxel short.
+    if (have + 1e-3 < need) {
         throw InvalidInput("the level set's narrow band is " + std::to_string(int(std::round(have))) +
             " voxels but packages of radius " + std::to_string(mSettings.radius) + " m need " +
             std::to_string(int(need)) + " for the collision test |phi| <= r; scan-convert with half_width=" +

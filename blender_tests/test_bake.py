@@ -257,6 +257,7 @@ def test_free_removes_only_its_own_files():
     p = _props()
     check(p.volume_object is None and p.mesh_object is None and len(p.objects) == 0, "objects left")
     check(not [o for o in bpy.data.objects if o.name.startswith("Snow")], "snow objects left")
+    check(scene_import.COLLECTION_NAME not in bpy.data.collections, "an empty 'Snow Buildup' collection left")
     check(not baking.is_locked(bpy.context.scene), "still locked after Free")
     print(f"     Free left {len(others)} other files and deleted the snow objects")
 

@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 
@@ -101,6 +102,32 @@ def test_failure_mid_bake_names_the_frame():
         bake_job.observers.clear()
 
 
+HOLD_LOCK = """
+import sys, time
+from snowbuild import cache_files
+with cache_files.CacheLock(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_cache_being_written_by_another_bake_is_refused_at_once():
+    busy = os.path.join(TMP, "busy")
+    os.makedirs(busy)
+    env = dict(os.environ, PYTHONPATH=_support.build_python_dir())
+    holder = subprocess.Popen(["/usr/bin/python3", "-c", HOLD_LOCK, busy], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        check(holder.stdout.readline().strip() == "held", "the holder did not take the lock")
+        _support.select_only([bpy.data.objects["Sphere"]])
+        _support.configure(busy, voxel_size=0.08, frame_end=2)
+        _support.expect_operator_error(_accumulate, f"being written by process {holder.pid}")
+        check(sorted(os.listdir(busy)) == ["snow_cache.lock"], f"files in {busy}: {os.listdir(busy)}")
+    finally:
+        holder.kill()
+        holder.wait()
+        holder.stdout.close()
+
+
 snow_buildup.register()
 try:
     _support.run(
@@ -111,6 +138,7 @@ try:
         test_cache_of_other_settings_is_refused_not_overwritten,
         test_resume_without_a_bake_or_a_selection,
         test_failure_mid_bake_names_the_frame,
+        test_cache_being_written_by_another_bake_is_refused_at_once,
     )
 finally:
     shutil.rmtree(TMP, ignore_errors=True)

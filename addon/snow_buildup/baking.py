@@ -134,6 +134,9 @@ def prepare(context, resume=False):
     directory = cache_directory(scene)
     exported = mesh_export.export_objects(bake_objects(context, resume), context.evaluated_depsgraph_get())
     cache.check_writable(directory)
+    held = native.submodule("cache_files").busy(directory)
+    if held:
+        raise ValueError(held)
     info = cache.inspect(directory, settings, exported.digest)
     if info.mismatch:
         raise ValueError(f"the cache {info.mismatch}; Free it "

@@ -203,6 +203,11 @@ def remove_objects(*objects):
                 bpy.data.volumes.remove(data)
             elif isinstance(data, bpy.types.Mesh):
                 bpy.data.meshes.remove(data)
+    collection = bpy.data.collections.get(COLLECTION_NAME)
+    # Free leaves no empty "Snow Buildup" behind, but never removes one a user filled or made.
+    if collection is not None and collection.get(GENERATED_KEY) and not collection.all_objects \
+            and not collection.children:
+        bpy.data.collections.remove(collection)
 
 
 def _object_with_data(name, data, collection):
@@ -223,6 +228,7 @@ def _snow_collection(scene):
     collection = bpy.data.collections.get(COLLECTION_NAME)
     if collection is None:
         collection = bpy.data.collections.new(COLLECTION_NAME)
+        collection[GENERATED_KEY] = True
     if collection.name not in scene.collection.children:
         scene.collection.children.link(collection)
     return collection

@@ -70,6 +70,18 @@ def _same_file(fd: int, path: str) -> bool:
     return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
 
 
+def busy(directory: str) -> str:
+    """Why a bake could not start in ``directory`` now ("" when no one holds its lock): so a caller can
+    refuse at once, before exporting or scan-converting anything."""
+    try:
+        with CacheLock(directory):
+            return ""
+    except CacheBusy as error:
+        return str(error)
+    except OSError:  # cannot even create the lock file: the bake's own write will say why
+        return ""
+
+
 def _read_pid(fd: int) -> Optional[int]:
     try:
         text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()

@@ -105,7 +105,7 @@ def test_resume_refuses_moved_geometry():
     sphere.location.x += 0.2
     info = _panel_state()
     print(f"     sphere moved: resumable {info.resumable}, the panel says: {info.mismatch}")
-    check(not info.resumable and "geometry changed" in info.mismatch, "the panel still offers Resume")
+    check(not info.resumable and "'Sphere' moved or changed shape" in info.mismatch, "the panel still offers Resume")
     _support.expect_operator_error(lambda: bpy.ops.snow_buildup.accumulate(resume=True), "different scene",
                                    "Free it")  # refused before the worker starts
     check(native.submodule("bake").cached_frames(STOPPED) == FRAMES, "the cache changed")

@@ -181,7 +181,7 @@ def test_other_settings_are_refused_in_a_used_directory(straight, tmp_path):
     moved = tmp_path / "moved.json"
     moved.write_text(json.dumps(data))
     proc = snowbuild_cmd("run", moved, "--out", out, "--frames", "2")
-    assert proc.returncode == 2 and "of a different scene (the geometry changed)" in proc.stderr
+    assert proc.returncode == 2 and "of a different scene (the geometry changed: 'crate' moved or changed shape)" in proc.stderr
 
 
 def test_inspect_gives_the_answer_bake_acts_on(tmp_path):

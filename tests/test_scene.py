@@ -177,3 +177,16 @@ def test_malformed_mesh_file_names_object_and_line(tmp_path):
 def test_missing_scene_file(tmp_path):
     with pytest.raises(ValueError, match=r"scene file '.*nothing\.json' does not exist"):
         sc.load_scene(tmp_path / "nothing.json")
+
+
+def test_geometry_digest_ignores_float_noise_and_names_what_moved():
+    from snowbuild.scene import box_mesh, geometry_differences, geometry_digest
+    v, t, q = box_mesh(1.0, 1.0, 1.0)
+    sphere = v * 0.5 + 2.0
+    before = geometry_digest([("Box", v + 0.9, t, q), ("Ball", sphere, t, q)])
+    noisy = v + 0.9 + 6e-8 * np.sign(np.sin(np.arange(v.size))).reshape(v.shape)  # a few float32 ulps
+    assert geometry_digest([("Box", noisy, t, q), ("Ball", sphere, t, q)]) == before
+    moved = geometry_digest([("Box", v + 0.901, t, q), ("Ball", sphere, t, q)])
+    assert moved != before
+    assert geometry_differences(before, moved) == "'Box' moved or changed shape"
+    assert geometry_differences(before, geometry_digest([("Box", v + 0.9, t, q)])) == "'Ball' is missing"

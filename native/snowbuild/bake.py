@@ -43,7 +43,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 from . import _core
 from . import cache_files
 from .cache_files import CacheBusy
-from .scene import MAX_FRAMES, Scene, buildup_settings, validate_settings
+from .scene import MAX_FRAMES, Scene, buildup_settings, geometry_differences, validate_settings
 
 __all__ = [
     "Bake",
@@ -294,7 +294,9 @@ def _mismatch(directory: str, frames: Mapping[int, Mapping[str, Any]], settings:
         if got != want:
             return f"{directory} holds frame {n} baked with different settings ({_differences(got, want)})"
         if digest is not None and data.get("scene_digest") != digest:
-            return f"{directory} holds frame {n} of a different scene (the geometry changed)"
+            which = geometry_differences(data.get("scene_digest"), digest)
+            return (f"{directory} holds frame {n} of a different scene (the geometry changed"
+                    f"{': ' + which if which else ''})")
     return ""
 
 

@@ -308,15 +308,40 @@ class SceneObject:
         return _core.Mesh(self.name, v, t if len(t) else None, q if len(q) else None)
 
 
+# Vertices are compared on a grid of this many metres: an object moved and moved back reads a few float32
+# ulps off (0.89999992 against 0.89999998), which must not make its cache "of another scene"; 0.01 mm is
+# far below any voxel the settings allow (0.1 mm and up).
+GEOMETRY_TOLERANCE = 1e-5
+_DIGEST_PREFIX = "objects:"
+
+
 def geometry_digest(items: Iterable[tuple[str, Any, Any, Any]]) -> str:
-    """A SHA-256 of world-space (name, vertices, triangles, quads), to tell whether a cache is of this scene."""
-    h = hashlib.sha256()
+    """The digest of world-space (name, vertices, triangles, quads), to tell whether a cache is of this
+    scene: one SHA-256 per object (vertices to GEOMETRY_TOLERANCE), so a mismatch can name the object."""
+    per_object = []
     for name, v, t, q in items:
-        h.update(name.encode("utf-8") + b"\0")
-        for a, dt in ((v, "<f8"), (t, "<i8"), (q, "<i8")):
-            arr = np.ascontiguousarray(np.asarray(a if a is not None else np.zeros(0), dtype=dt))
+        h = hashlib.sha256()
+        vertices = np.round(np.asarray(v, dtype=np.float64) / GEOMETRY_TOLERANCE).astype(np.int64)
+        for a in (vertices, t, q):
+            arr = np.ascontiguousarray(np.asarray(a if a is not None else np.zeros((0, 3)), dtype="<i8"))
             h.update(str(arr.shape).encode() + arr.tobytes())
-    return h.hexdigest()
+        per_object.append([name, h.hexdigest()[:32]])
+    return _DIGEST_PREFIX + json.dumps(per_object, ensure_ascii=True, separators=(",", ":"))
+
+
+def geometry_differences(cached: str, now: str) -> str:
+    """Which objects differ between two geometry digests, for a message ("" when it cannot say)."""
+    if not (isinstance(cached, str) and cached.startswith(_DIGEST_PREFIX) and now.startswith(_DIGEST_PREFIX)):
+        return ""
+    try:
+        a = dict(json.loads(cached[len(_DIGEST_PREFIX):]))
+        b = dict(json.loads(now[len(_DIGEST_PREFIX):]))
+    except (ValueError, TypeError):
+        return ""
+    parts = [f"'{n}' moved or changed shape" for n in b if n in a and a[n] != b[n]]
+    parts += [f"'{n}' is not in the cache" for n in b if n not in a]
+    parts += [f"'{n}' is missing" for n in a if n not in b]
+    return "; ".join(parts) or "the objects are in another order"
 
 
 @dataclass

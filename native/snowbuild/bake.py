@@ -21,9 +21,10 @@ of snowfall):
 
 Both frame files are written whole or not at all (an O_EXCL | O_NOFOLLOW temporary, fsync'ed, read back,
 renamed into place), the VDB first: a frame whose JSON exists is complete. A full disk or a file-size
-limit is an OSError naming the file, and nothing is renamed into place. A bake into a directory that already holds frames 0..k of the same scene and settings
-continues at k + 1 from frame k's grids; one with different settings or geometry is refused (bake into a
-new directory or :func:`free` the cache first). Frames between the cache's last one and the first frame
+limit is an OSError naming the file, and nothing is renamed into place. A bake into a directory that
+already holds frames 0..k of the same scene and settings continues at k + 1 from frame k's grids; one
+with different settings or geometry is refused (bake into a new directory or :func:`free` the cache
+first). Frames between the cache's last one and the first frame
 asked for are baked and written too: frame N needs frames 1..N-1 first, and the cache stays contiguous.
 
 Cancel with the :class:`snowbuild.Interrupter` passed in; the frame being run is dropped, every completed
@@ -204,12 +205,12 @@ def _cached(directory: str) -> tuple[int, dict[int, dict[str, Any]]]:
         if data is not None and data.get("frame") == n:
             frames[n] = data
     k = -1
-    while (k + 1) in frames and _frame_files_present(directory, k + 1, frames[k + 1]):
+    while (k + 1) in frames and _vdb_present(directory, k + 1):
         k += 1
     return k, frames
 
 
-def _frame_files_present(directory: str, n: int, data: Mapping[str, Any]) -> bool:
+def _vdb_present(directory: str, n: int) -> bool:
     path = frame_path(directory, n, "vdb")
     return os.path.isfile(path) and not os.path.islink(path)
 
@@ -246,12 +247,11 @@ def free(directory: str | os.PathLike) -> list[str]:
     """
     directory = os.fspath(directory)
     removed: list[str] = []
-    try:
-        names = sorted(os.listdir(directory))
-    except FileNotFoundError:
+    if not os.path.isdir(directory):
         return removed
-    _, frames = _cached(directory)
     with cache_files.CacheLock(directory):
+        names = sorted(os.listdir(directory))
+        _, frames = _cached(directory)
         for name in names:
             m = _OWN_FILE.match(name)
             if not m:

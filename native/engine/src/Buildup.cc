@@ -2,6 +2,7 @@
 
 #include "Deposit.h"
 #include "PackageTracer.h"
+#include "RunningCall.h"
 #include "SurfacePath.h"
 
 #include "snow/AngleOfRepose.h"
@@ -488,29 +489,6 @@ std::shared_ptr<WindField> Simulation::updatedWind(const openvdb::FloatGrid& sur
     }
     return wind;
 }
-
-namespace _internal {
-
-// Marks a Simulation busy for one call; a second concurrent call throws Busy instead of interleaving.
-class RunningCall
-{
-public:
-    RunningCall(std::atomic<bool>& running, const char* what) : mRunning(running)
-    {
-        if (mRunning.exchange(true)) {
-            throw Busy(std::string("this Simulation is already running a frame in another thread; ") + what +
-                       " waits for it (run one Simulation per thread, or call it from one thread)");
-        }
-    }
-    ~RunningCall() { mRunning.store(false); }
-    RunningCall(const RunningCall&) = delete;
-    RunningCall& operator=(const RunningCall&) = delete;
-
-private:
-    std::atomic<bool>& mRunning;
-};
-
-} // namespace _internal
 
 openvdb::Vec3d Simulation::landingPoint(const openvdb::Vec3d& start, double radius)
 {

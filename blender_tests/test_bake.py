@@ -86,6 +86,11 @@ def test_background_bake_writes_frames():
         check(ob.users_collection[0].name == scene_import.COLLECTION_NAME, f"{ob.name} collection")
     info = baking.cache_info(bpy.context.scene)
     check(info.complete and info.last_frame == FRAMES, f"{info}")
+    # Repeat Last and the redo panel repeat REGISTER operators through execute(), the blocking bake, on
+    # the UI thread; the bake is not one of them, and keeps its undo step. (A background Blender records
+    # no operators, so the flags are what can be checked here.)
+    options = bpy.types.SNOW_BUILDUP_OT_accumulate.bl_options
+    check("REGISTER" not in options and "UNDO" in options, f"Accumulate Snow's bl_options {options}")
 
 
 def test_scene_frame_k_reads_file_k():

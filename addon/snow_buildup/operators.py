@@ -43,8 +43,10 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     bl_idname = "snow_buildup.accumulate"
     bl_label = "Accumulate Snow"
     # UNDO: the step holds the Snow objects, so undoing a later edit does not take them away too. (The
-    # cache is on disk; no undo takes it back.)
-    bl_options = {"REGISTER", "UNDO"}
+    # cache is on disk; no undo takes it back.) Not REGISTER: Repeat Last (Shift+R) and the redo panel
+    # would call execute(), the blocking bake, on the UI thread (Blender froze for the whole bake, Esc
+    # dead); a bake from the UI is always the modal one.
+    bl_options = {"UNDO"}
 
     resume: BoolProperty(
         name="Resume", default=False, options={"SKIP_SAVE"},

@@ -252,6 +252,20 @@ def test_start_frame_offsets_the_files():
                     13: "snow_0002.vdb"}, f"{shown}")
 
 
+def test_the_playhead_follows_a_live_bake():
+    scene = bpy.context.scene
+    p = _props()
+    Progress = native.submodule("bake").Progress
+    scene.frame_current = p.frame_start
+    baking.apply_progress(scene, [Progress("frame", 2, FRAMES)], shown=True)
+    check(scene.frame_current == p.frame_start + 1, f"playhead at {scene.frame_current} after frame 2 landed")
+    p.follow_bake = False
+    baking.apply_progress(scene, [Progress("frame", 3, FRAMES)], shown=True)
+    check(scene.frame_current == p.frame_start + 1, "the playhead moved with Show Latest Frame off")
+    p.follow_bake = True
+    scene.frame_current = p.frame_start
+
+
 def test_free_removes_only_its_own_files():
     others = ["notes.txt", "snow_final.vdb", "snow_12.vdb", "snow_0001.vdb.bak"]
     for name in others:
@@ -300,6 +314,7 @@ try:
         test_settings_locked_while_baked,
         test_rebake_shows_the_new_result,
         test_start_frame_offsets_the_files,
+        test_the_playhead_follows_a_live_bake,
         test_free_removes_only_its_own_files,
         test_wind_settings_reach_the_engine,
     )

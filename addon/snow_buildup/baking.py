@@ -208,6 +208,8 @@ def apply_progress(scene, events, shown):
         extend_frames(scene, last)
     else:
         show_frames(scene, last)
+    if props(scene).follow_bake and any(e.kind == "frame" for e in events):
+        scene.frame_current = props(scene).frame_start - 1 + last  # a live bake: the snow grows on screen
     return True
 
 

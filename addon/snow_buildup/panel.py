@@ -133,6 +133,7 @@ class VIEW3D_PT_snow_buildup_display(_SnowPanel, bpy.types.Panel):
         p = baking.props(context.scene)
         layout.prop(p, "output")
         layout.prop(p, "gap", text="Gap (voxels)")
+        layout.prop(p, "follow_bake")
 
 
 _sections = tuple(_section_panel(name, label, closed=(name == "PACKAGES"))

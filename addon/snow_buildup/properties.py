@@ -67,6 +67,10 @@ _annotations.update(
     volume_object=PointerProperty(type=bpy.types.Object, name="Volume Object"),
     mesh_object=PointerProperty(type=bpy.types.Object, name="Snow Mesh"),
     show_advanced=BoolProperty(name="Advanced", default=False),
+    follow_bake=BoolProperty(
+        name="Show Latest Frame", default=True,
+        description="While baking, move the playhead to each frame as it is baked, so the snow grows in the "
+        "viewport"),
 )
 
 SnowBuildupSettings = type("SnowBuildupSettings", (bpy.types.PropertyGroup,), {

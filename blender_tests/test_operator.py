@@ -89,9 +89,16 @@ def test_unsaved_blend_relative_path_goes_to_a_private_temp_folder():
         os.rename(private + ".saved", private)
 
 
+def test_the_menu_entry_is_a_quick_effect():
+    quick = [f.__name__ for f in bpy.types.VIEW3D_MT_object_quick_effects._dyn_ui_initialize()]
+    main = [f.__name__ for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize()]
+    check("draw_quick_effects_menu" in quick, f"Object > Quick Effects draws {quick}")
+    check(not any("snow" in name or "quick_effects" in name for name in main), f"Object menu draws {main}")
+
+
 snow_buildup.register()
 try:
-    _support.run(test_convert_selected, test_second_run_shows_the_rewritten_file,
+    _support.run(test_the_menu_entry_is_a_quick_effect, test_convert_selected, test_second_run_shows_the_rewritten_file,
                  test_unsaved_blend_relative_path_goes_to_a_private_temp_folder)
 finally:
     shutil.rmtree(OUT, ignore_errors=True)

@@ -39,7 +39,7 @@ def register():
     properties.display_changed = baking.update_display
     for cls in _classes:
         bpy.utils.register_class(cls)
-    bpy.types.VIEW3D_MT_object.append(operators.draw_object_menu)
+    bpy.types.VIEW3D_MT_object_quick_effects.append(operators.draw_quick_effects_menu)
     geometry_watch.register()
     try:
         native.load()
@@ -53,7 +53,7 @@ def unregister():
     if job is not None:  # a worker must not outlive the add-on that reads its results
         job.cancel()
         job.wait(10.0)
-    bpy.types.VIEW3D_MT_object.remove(operators.draw_object_menu)
+    bpy.types.VIEW3D_MT_object_quick_effects.remove(operators.draw_quick_effects_menu)
     geometry_watch.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)

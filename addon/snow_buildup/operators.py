@@ -257,7 +257,6 @@ classes = (
 )
 
 
-def draw_object_menu(menu, _context):
-    menu.layout.separator()
+def draw_quick_effects_menu(menu, _context):
+    """Object > Quick Effects, where Blender puts its own one-click simulations (Quick Smoke, Quick Liquid)."""
     menu.layout.operator(SNOW_BUILDUP_OT_accumulate.bl_idname, icon="FREEZE")
-    menu.layout.operator(SNOW_BUILDUP_OT_convert_selected.bl_idname)

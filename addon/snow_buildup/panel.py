@@ -134,6 +134,8 @@ class VIEW3D_PT_snow_buildup_display(_SnowPanel, bpy.types.Panel):
         layout.prop(p, "output")
         layout.prop(p, "gap", text="Gap (voxels)")
         layout.prop(p, "follow_bake")
+        # A developer's tool (the level sets of the selection, as a VDB file): here, not in the main menu.
+        layout.operator("snow_buildup.convert_selected", icon="EXPORT")
 
 
 _sections = tuple(_section_panel(name, label, closed=(name == "PACKAGES"))

@@ -52,8 +52,7 @@ def _note_change(scene, depsgraph):
         changed = update.is_updated_geometry or update.is_updated_transform
         if changed and isinstance(update.id, bpy.types.Object) and update.id.original.name_full in names:
             _changed[scene.name_full] = time.monotonic()
-            if not bpy.app.timers.is_registered(_export_when_quiet):
-                bpy.app.timers.register(_export_when_quiet, first_interval=QUIET_SECONDS)
+            _schedule_export()
             return
 
 
@@ -75,6 +74,11 @@ def export_pending(force=False):
         refresh(scene, view_layer.depsgraph)
         _redraw_sidebars()
     return waiting
+
+
+def _schedule_export():
+    if not bpy.app.timers.is_registered(_export_when_quiet):
+        bpy.app.timers.register(_export_when_quiet, first_interval=QUIET_SECONDS)
 
 
 def _export_when_quiet():
@@ -111,8 +115,8 @@ def _recheck_every_scene():
     for scene in bpy.data.scenes:
         if len(scene.snow_buildup.objects):
             _changed[scene.name_full] = 0.0
-    if _changed and not bpy.app.timers.is_registered(_export_when_quiet):
-        bpy.app.timers.register(_export_when_quiet, first_interval=QUIET_SECONDS)
+    if _changed:
+        _schedule_export()
 
 
 _HANDLERS = (("depsgraph_update_post", _on_depsgraph_update), ("load_post", _on_load),

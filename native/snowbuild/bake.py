@@ -267,13 +267,6 @@ def free(directory: str | os.PathLike) -> list[str]:
     return removed
 
 
-def _remove_quietly(path: str) -> None:
-    try:
-        os.remove(path)
-    except OSError:
-        pass
-
-
 def _differences(cached: Mapping[str, Any], now: Mapping[str, Any]) -> str:
     parts = []
     for key in sorted(set(cached) | set(now)):
@@ -392,7 +385,7 @@ class Bake:
         for name in os.listdir(self.directory):
             m = _OWN_FILE.match(name)
             if m and m.group(3):
-                _remove_quietly(os.path.join(self.directory, name))
+                cache_files.unlink_quietly(os.path.join(self.directory, name))
 
     def _write_frame(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> None:
         t0 = time.perf_counter()

@@ -57,7 +57,7 @@ class CacheLock:
 
     def __exit__(self, *_exc: Any) -> None:
         if self._fd is not None:
-            _unlink_quietly(self.path)  # before the unlock: a taker then finds the name gone or new
+            unlink_quietly(self.path)  # before the unlock: a taker then finds the name gone or new
             os.close(self._fd)  # closing the descriptor releases the flock
             self._fd = None
 
@@ -118,10 +118,10 @@ def write_json_atomic(path: str, data: Mapping[str, Any]) -> None:
         os.replace(tmp, path)
         sync_directory(os.path.dirname(path) or ".")
     except OSError as error:
-        _unlink_quietly(tmp)
+        unlink_quietly(tmp)
         raise OSError(error.errno, f"cannot write {path}: {error.strerror or error}") from None
     except BaseException:
-        _unlink_quietly(tmp)
+        unlink_quietly(tmp)
         raise
 
 
@@ -165,7 +165,8 @@ def binding_differs(path: str, expected: Mapping[str, Any], digest: bool = True)
     return ""
 
 
-def _unlink_quietly(path: str) -> None:
+def unlink_quietly(path: str) -> None:
+    """Remove a file if it is there (a link itself, never its target)."""
     try:
         os.unlink(path)
     except OSError:

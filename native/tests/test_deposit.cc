@@ -97,6 +97,33 @@ TEST(Deposit, MaskedReinitializationRestoresDistanceOnlyWhereChanged)
     EXPECT_EQ(outsideChanged, 0u);
 }
 
+TEST(Deposit, MaskedReinitializationReachesOnlyNearTheZeroCrossing)
+{
+    // The band is 7 voxels wide; a deposit rewrites all of it under the mound, but only the voxels
+    // within kReinitReachVoxels of the new surface are re-initialized. The surface itself comes out as
+    // with a re-initialization of the whole changed region.
+    auto near = ground();
+    openvdb::MaskGrid changed(false);
+    applyDeposit(*near, changed, mound(0.1, 0.05));
+    auto whole = near->deepCopy();
+    openvdb::MaskGrid changedWhole(false);
+    changedWhole.tree().topologyUnion(changed.tree());
+    const std::size_t nearVoxels = MaskedReinitializer(*near)(*near, changed);
+    const std::size_t wholeVoxels = MaskedReinitializer(*whole, 3, 1e30)(*whole, changedWhole);
+    EXPECT_LT(nearVoxels, wholeVoxels * 3 / 4);
+    const float reach = float(kReinitReachVoxels * kVoxel);
+    double worst = 0.0;
+    for (auto it = changed.tree().cbeginValueOn(); it; ++it) {
+        const float value = near->tree().getValue(it.getCoord());
+        EXPECT_LE(std::abs(value), reach + 0.5f * float(kVoxel));
+        if (std::abs(value) < 1.5 * kVoxel) {
+            worst = std::max(worst, double(std::abs(value - whole->tree().getValue(it.getCoord()))));
+        }
+    }
+    EXPECT_LT(worst, 0.05 * kVoxel);
+    EXPECT_NEAR(levelSetVolume(*near), levelSetVolume(*whole), 1e-3 * levelSetVolume(*whole));
+}
+
 TEST(Deposit, MaskedReinitializationCanBeCanceled)
 {
     auto surface = ground();

@@ -2,6 +2,7 @@
 
 #include <openvdb/tools/LevelSetTracker.h>
 #include <openvdb/tools/Morphology.h>
+#include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
 #include <tbb/blocked_range.h>
@@ -9,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 namespace snow::_internal {
@@ -129,10 +131,30 @@ std::vector<openvdb::Coord> haloLeaves(const openvdb::MaskTree& changed, int rea
     return origins;
 }
 
+/// Switch off the voxels of @a mask where |phi| > @a reach, leaf by leaf in parallel (values only; the
+/// topology stays, so no two tasks touch one node).
+void keepNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi, float reach)
+{
+    if (!(reach < std::numeric_limits<float>::max())) return;
+    openvdb::tree::LeafManager<openvdb::MaskTree> leaves(mask);
+    leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, std::size_t) {
+        const openvdb::FloatTree::LeafNodeType* values = phi.probeConstLeaf(leaf.origin());
+        if (!values) {
+            leaf.setValuesOff();
+            return;
+        }
+        for (openvdb::Index i = 0; i < openvdb::MaskTree::LeafNodeType::SIZE; ++i) {
+            if (leaf.isValueOn(i) && std::abs(values->getValue(i)) > reach) leaf.setValueOff(i);
+        }
+    });
+    openvdb::tools::pruneInactive(mask);
+}
+
 } // namespace
 
-MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations)
-    : mLocal(openvdb::FloatGrid::create(surface.background())), mIterations(iterations)
+MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations, double reachVoxels)
+    : mLocal(openvdb::FloatGrid::create(surface.background())), mIterations(iterations),
+      mReach(float(std::min(reachVoxels * surface.voxelSize()[0], double(std::numeric_limits<float>::max()))))
 {
     mLocal->setTransform(surface.transform().copy());
     mLocal->setGridClass(openvdb::GRID_LEVEL_SET);
@@ -147,6 +169,7 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     openvdb::tools::dilateActiveValues(changed.tree(), 1, openvdb::tools::NN_FACE,
                                        openvdb::tools::IGNORE_TILES);
     changed.tree().topologyIntersection(surface.tree());
+    keepNearZeroCrossing(changed.tree(), surface.tree(), mReach);
     const std::size_t voxels = changed.tree().activeVoxelCount();
 
     // LevelSetTracker::normalize(mask) walks and double-buffers every leaf of the grid it is given, on

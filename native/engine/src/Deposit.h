@@ -46,14 +46,26 @@ void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const De
 /// planDeposit() then applyPlan(); returns the volume really added (m^3).
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);
 
+/// How far from the zero crossing (in voxels) a re-initialization reaches by default: the WENO5
+/// stencil's width. Past it a deposit's union already leaves a distance (see MaskedReinitializer).
+constexpr double kReinitReachVoxels = 3.0;
+
 /// Re-initializes (solves |grad phi| = 1 for) only the voxels a batch of deposits changed, grown by one
-/// voxel. Keeps its scratch grid from call to call: a fresh grid's upper tree nodes are large zeroed
-/// tables, and allocating them for every buffer of deposits cost about a quarter of the work.
+/// voxel, that lie within a reach of the zero crossing. Keeps its scratch grid from call to call: a
+/// fresh grid's upper tree nodes are large zeroed tables, and allocating them for every buffer of
+/// deposits cost about a quarter of the work.
+///
+/// Why not the band's whole thickness: a deposit writes min(phi_D, d_shape), the union of two distance
+/// fields, which is a distance itself except near the seam where the two cross; and the few
+/// pseudo-time steps move values by about a voxel, so far from the surface they changed next to nothing
+/// while costing most of the work (the band is r / dx + 2 voxels wide for the collision test).
 class MaskedReinitializer
 {
 public:
-    /// For level sets with @a surface's transform and background.
-    explicit MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations = 3);
+    /// For level sets with @a surface's transform and background; @a reachVoxels bounds the
+    /// re-initialized voxels to |phi| <= reachVoxels * dx (infinity: every changed voxel).
+    explicit MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations = 3,
+                                 double reachVoxels = kReinitReachVoxels);
 
     /// Re-initialize the voxels of @a surface in @a changed (which is grown and clipped in place) with
     /// the pseudo-time steps given at construction; returns the number of voxels re-initialized. Throws
@@ -64,6 +76,7 @@ public:
 private:
     openvdb::FloatGrid::Ptr mLocal;
     int mIterations;
+    float mReach;  ///< world units
 };
 
 /// One MaskedReinitializer call, for a single batch.

@@ -53,8 +53,11 @@ def test_unwritable_cache_directory():
     _support.configure(os.path.join(blocker, "cache"), voxel_size=0.08, frame_end=1)
     _support.expect_operator_error(_accumulate, "cannot write the cache directory", "a_file",
                                    "choose another Cache directory")
-    _support.configure("", voxel_size=0.08, frame_end=1)
-    _support.expect_operator_error(_accumulate, "Cache directory is empty")
+    # Cleared, the Cache is the scene's own folder again (not an error, not a folder shared by scenes).
+    p = _support.configure("", voxel_size=0.08, frame_end=1)
+    check(p.cache_directory == f"//snow_cache/{bpy.context.scene.name}/", p.cache_directory)
+    p.cache_directory = "   "
+    check(p.cache_directory == f"//snow_cache/{bpy.context.scene.name}/", "a blank Cache")
 
 
 def test_empty_frame_range():

@@ -70,10 +70,14 @@ def test_second_run_shows_the_rewritten_file():
 def test_unsaved_blend_relative_path_goes_to_a_private_temp_folder():
     path = operators.output_path("//snow_buildup/x.vdb")
     private = os.path.join(tempfile.gettempdir(), f"snow_buildup-{os.getuid()}")
-    check(path == os.path.join(private, "snow_buildup", "x.vdb"), path)
-    st = os.lstat(private)
-    check(stat.S_ISDIR(st.st_mode) and st.st_mode & 0o777 == 0o700 and st.st_uid == os.getuid(),
-          f"{private}: mode {oct(st.st_mode)}")
+    document = os.path.dirname(os.path.dirname(path))  # this unsaved document's own folder in it
+    check(os.path.dirname(document) == private and os.path.basename(document).startswith("unsaved-")
+          and path == os.path.join(document, "snow_buildup", "x.vdb"), path)
+    check(operators.output_path("//a") == os.path.join(document, "a"), "a second folder for one document")
+    for folder in (private, document):
+        st = os.lstat(folder)
+        check(stat.S_ISDIR(st.st_mode) and st.st_mode & 0o777 == 0o700 and st.st_uid == os.getuid(),
+              f"{folder}: mode {oct(st.st_mode)}")
     # A planted link (or another user's folder) under that name is refused, not followed.
     os.rename(private, private + ".saved")
     try:

@@ -21,10 +21,10 @@ import bpy  # noqa: E402
 
 # native.py loads the engine lazily, so a missing engine never stops the add-on from being enabled.
 from . import (native, settings_table, cache, bake_job, mesh_export, geometry_watch, convert,  # noqa: E402
-               material, scene_import, properties, baking, operators, panel, preferences, cli)
+               material, scene_import, properties, baking, cache_sync, operators, panel, preferences, cli)
 
 _modules = (native, settings_table, cache, bake_job, mesh_export, geometry_watch, convert, material, scene_import,
-            properties, baking, operators, panel, preferences, cli)
+            properties, baking, cache_sync, operators, panel, preferences, cli)
 if _reloading:
     import importlib
 
@@ -37,10 +37,12 @@ _classes = (preferences.SnowBuildupPreferences,) + operators.classes + panel.cla
 def register():
     properties.register()
     properties.display_changed = baking.update_display
+    properties.cache_changed = baking.follow_cache
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object_quick_effects.append(operators.draw_quick_effects_menu)
     geometry_watch.register()
+    cache_sync.register()
     try:
         native.load()
     except native.NativeModuleError as error:
@@ -55,7 +57,8 @@ def unregister():
         job.wait(10.0)
     bpy.types.VIEW3D_MT_object_quick_effects.remove(operators.draw_quick_effects_menu)
     geometry_watch.unregister()
+    cache_sync.unregister()
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     properties.unregister()
-    properties.display_changed = None
+    properties.display_changed = properties.cache_changed = None

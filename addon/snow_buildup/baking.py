@@ -11,7 +11,7 @@ import tempfile
 
 import bpy
 
-from . import bake_job, cache, geometry_watch, mesh_export, native, scene_import, settings_table
+from . import bake_job, cache, geometry_watch, mesh_export, native, properties, scene_import, settings_table
 from .settings_table import GRID_OF_OUTPUT
 
 
@@ -48,11 +48,37 @@ def bake_settings(scene):
 
 
 def output_path(filepath):
-    """Absolute path for ``filepath``; '//' means this user's private temporary folder while the .blend is
-    unsaved (private_temp_directory())."""
+    """Absolute path for ``filepath``; '//' means this document's private temporary folder while the .blend
+    is unsaved (unsaved_directory())."""
     if filepath.startswith("//") and not bpy.data.filepath:
-        return os.path.normpath(os.path.join(private_temp_directory(), filepath[2:]))
+        return os.path.normpath(os.path.join(unsaved_directory(), filepath[2:]))
     return os.path.normpath(os.path.abspath(bpy.path.abspath(filepath)))
+
+
+_unsaved = {"directory": None}
+
+
+def unsaved_directory():
+    """What '//' means in this unsaved document: a folder of its own in private_temp_directory() (mode
+    0700, by mkdtemp), so two unsaved files (two Blenders, or File > New) never share a cache."""
+    base = private_temp_directory()  # checked every time: the folder may have been replaced meanwhile
+    directory = _unsaved["directory"]
+    if directory is None or os.path.dirname(directory) != base or not _own_directory(directory):
+        directory = _unsaved["directory"] = tempfile.mkdtemp(prefix="unsaved-", dir=base)
+    return directory
+
+
+def _own_directory(path):
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid()
+
+
+def new_document():
+    """Another .blend was opened (or File > New): its unsaved '//' gets a new folder when it is first used."""
+    _unsaved["directory"] = None
 
 
 def private_temp_directory():
@@ -70,11 +96,37 @@ def private_temp_directory():
     return path
 
 
-def cache_directory(scene):
+def resolved_cache_directory(scene):
+    """The absolute cache directory of the scene's Cache setting."""
     directory = props(scene).cache_directory.strip()
     if not directory:
-        raise ValueError("the Cache directory is empty; set one, e.g. //snow_cache/")
+        raise ValueError(f"the Cache directory of scene '{scene.name}' is empty; set one, e.g. //snow_cache/")
     return output_path(directory)
+
+
+def cache_directory(scene):
+    """The scene's cache directory; ValueError when an earlier scene of this file has the same one (one
+    scene's Free or bake would delete or refuse the other's frames)."""
+    directory = resolved_cache_directory(scene)
+    owner = next((other for other in bpy.data.scenes if other != scene and _resolves_to(other, directory)), None)
+    if owner is not None and list(bpy.data.scenes).index(owner) < list(bpy.data.scenes).index(scene):
+        raise ValueError(f"scene '{scene.name}' has the Cache directory of scene '{owner.name}' ({directory}); "
+                         f"clear its Cache field to give it a folder of its own")
+    return directory
+
+
+def _resolves_to(scene, directory):
+    try:
+        return resolved_cache_directory(scene) == directory
+    except (ValueError, OSError):
+        return False
+
+
+def pin_cache_directory(scene):
+    """A bake is about to write the scene's automatic folder: store it, so that renaming the scene keeps it."""
+    p = props(scene)
+    if not properties.is_cache_set(p):
+        p.cache_directory = p.cache_directory
 
 
 def frame0_filepath(scene):
@@ -142,6 +194,7 @@ def prepare(context, resume=False):
         raise ValueError(f"the cache {info.mismatch}; Free it "
                          f"or choose another Cache directory")
     job = bake_job.BakeJob(exported.meshes, settings, directory, exported.digest)
+    pin_cache_directory(scene)
     _remember_objects(scene, exported.objects)
     geometry_watch.remember(scene, exported.digest)
     return job, exported.warnings
@@ -166,10 +219,11 @@ def run_blocking(context, resume=False, on_progress=None):
 
 def finish(scene, job, shown=False):
     """A bake ended (done, canceled or failed): show every frame on disk (asked of the directory, not the
-    job: after a failure the files may be gone)."""
+    job: after a failure the files may be gone). A bake refused before it reached a frame shows nothing:
+    the frames on disk are not its own to show."""
     cache.forget()
     last = native.submodule("bake").cached_frames(job.directory)
-    if last >= 0:
+    if last >= 0 and (shown or job.last_done >= 0):
         (extend_frames if shown else show_frames)(scene, last)
 
 
@@ -182,8 +236,26 @@ def show_frames(scene, last):
     p = props(scene)
     volume_object, mesher = scene_import.show_cache(
         frame0_filepath(scene), last, p.frame_start - 1, GRID_OF_OUTPUT[p.output], gap_metres(scene),
-        volume_object=p.volume_object, mesher=p.mesh_object)
+        snow_collection(scene), volume_object=p.volume_object, mesher=p.mesh_object)
     p.volume_object, p.mesh_object = volume_object, mesher
+
+
+def snow_collection(scene):
+    """The collection of the scene's Snow objects, made and linked to the scene when needed."""
+    p = props(scene)
+    p.collection = scene_import.snow_collection(scene, own_collection(scene))
+    return p.collection
+
+
+def own_collection(scene):
+    """The scene's Snow collection: the one its settings remember or, in a file from before each scene had
+    its own, the add-on's collection holding the scene's Volume object (None: a new one is made)."""
+    p = props(scene)
+    if p.collection is not None:
+        return p.collection
+    if p.volume_object is not None:
+        return next((c for c in p.volume_object.users_collection if scene_import.is_generated(c)), None)
+    return None
 
 
 def extend_frames(scene, last):
@@ -227,6 +299,27 @@ def update_display(scene):
     scene_import.set_gap(p.mesh_object, gap_metres(scene))
 
 
+def follow_cache(scene):
+    """The Cache setting changed: the Volume plays the frames of the new directory (none, if it has none),
+    so the panel and the viewport never show two caches. A running bake keeps the directory it writes."""
+    p = props(scene)
+    ob = p.volume_object
+    if ob is None or ob.type != "VOLUME" or ob.data is None or bake_job.current() is not None:
+        return
+    try:
+        directory = cache_directory(scene)
+    except (ValueError, OSError):
+        return
+    if output_path(os.path.dirname(ob.data.filepath)) == directory:
+        return
+    cache.forget()
+    last = native.submodule("bake").cached_frames(directory)
+    if last >= 0:
+        show_frames(scene, last)
+    else:
+        ob.data.filepath = frame0_filepath(scene)
+
+
 def free(scene):
     """Delete the files a bake wrote in the cache directory (nothing else) and the objects that showed
     them; returns the paths removed."""
@@ -235,7 +328,7 @@ def free(scene):
     p = props(scene)
     removed = native.submodule("bake").free(cache_directory(scene))
     cache.forget()
-    scene_import.remove_objects(p.volume_object, p.mesh_object)
-    p.volume_object = p.mesh_object = None
+    scene_import.remove_objects(p.volume_object, p.mesh_object, collection=own_collection(scene))
+    p.volume_object = p.mesh_object = p.collection = None
     p.objects.clear()
     return removed

@@ -236,7 +236,7 @@ class SNOW_BUILDUP_OT_convert_selected(bpy.types.Operator):
             )
             os.makedirs(os.path.dirname(path), exist_ok=True)
             convert.write_level_sets(path, result.grids, context.scene.frame_current, voxel_size, half_width)
-            scene_import.import_level_sets(path)
+            scene_import.import_level_sets(path, collection=baking.snow_collection(context.scene))
         except USER_ERRORS as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}

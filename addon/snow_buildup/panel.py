@@ -10,7 +10,7 @@ Free -> Free. Settings a cached frame depends on are greyed out while the cache 
 
 import bpy
 
-from . import bake_job, baking, cache, native, settings_table
+from . import bake_job, baking, cache, cache_sync, native, settings_table
 
 
 class _SnowPanel:
@@ -41,7 +41,10 @@ class VIEW3D_PT_snow_buildup(_SnowPanel, bpy.types.Panel):
         column = layout.column()
         column.prop(p, "cache_directory")
         if p.cache_directory.startswith("//") and not bpy.data.filepath:
-            column.label(text=f"Unsaved .blend: cache in {baking.output_path(p.cache_directory)}", icon="INFO")
+            _wrapped_label(column, f"Unsaved .blend: cache in {baking.output_path(p.cache_directory)} until it "
+                           f"is saved", icon="INFO")
+        if cache_sync.notice(scene):
+            _wrapped_label(column, cache_sync.notice(scene), icon="ERROR")
         frames = layout.column(align=True)
         start = frames.row()
         start.enabled = not locked  # it places file 0 in the scene, and the Volume with it

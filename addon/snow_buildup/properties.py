@@ -11,15 +11,46 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 
 from . import settings_table
 
-DEFAULT_CACHE = "//snow_cache/"
+# A scene's cache is DEFAULT_CACHE_ROOT/<scene name>/ until it is set: one folder per scene, as Blender
+# gives each fluid domain a cache folder of its own. The first bake pins it (baking.prepare), so renaming
+# the scene later never separates it from its frames.
+DEFAULT_CACHE_ROOT = "//snow_cache/"
 # What to do when Output or Gap changes: set by register() in __init__.py (baking.update_display), so
 # this module needs nothing of the logic that acts on the properties.
 display_changed = None
+cache_changed = None  # and when the Cache changes (baking.follow_cache)
 
 
 def _display_changed(self, context):
     if display_changed is not None:
         display_changed(context.scene)
+
+
+def _cache_changed(self, _context):
+    if cache_changed is not None:
+        cache_changed(self.id_data)  # this scene's, which need not be the context's
+
+
+def automatic_cache_directory(scene):
+    """The cache folder of a scene whose Cache was never set: one per scene name, next to the .blend."""
+    return f"{DEFAULT_CACHE_ROOT}{bpy.path.clean_name(scene.name)}/"
+
+
+def is_cache_set(settings):
+    return bool(settings.get("cache_directory"))
+
+
+def _get_cache_directory(self):
+    # Stored under the name the property had when it was a plain StringProperty, so a .blend that set it
+    # keeps its value; unset, it is the scene's own folder (not a folder every scene would share).
+    return self.get("cache_directory") or automatic_cache_directory(self.id_data)
+
+
+def _set_cache_directory(self, value):
+    if value.strip():
+        self["cache_directory"] = value
+    elif "cache_directory" in self:
+        del self["cache_directory"]  # cleared: back to the scene's own folder
 
 
 def _bpy_property(setting):
@@ -53,9 +84,11 @@ _annotations.update(
         name="End", default=24, min=0, max=1048574,
         description="Last scene frame to bake (raise it after a bake and Resume to bake more)"),
     cache_directory=StringProperty(
-        name="Cache", default=DEFAULT_CACHE, subtype="DIR_PATH",
+        name="Cache", subtype="DIR_PATH", get=_get_cache_directory, set=_set_cache_directory,
+        update=_cache_changed,
         description="Directory for the baked frames (snow_NNNN.vdb and .json); '//' is the .blend file's "
-        "folder (the temporary folder while the .blend is unsaved)"),
+        "folder (a private temporary folder while the .blend is unsaved). Clear it for the scene's own "
+        "folder, //snow_cache/<scene>/"),
     output=EnumProperty(name="Output", items=settings_table.OUTPUTS, default="SNOW", update=_display_changed,
                         description="What the snow mesh shows"),
     gap=FloatProperty(
@@ -66,6 +99,8 @@ _annotations.update(
                                description="The objects the cache was baked from (Resume bakes these)"),
     volume_object=PointerProperty(type=bpy.types.Object, name="Volume Object"),
     mesh_object=PointerProperty(type=bpy.types.Object, name="Snow Mesh"),
+    collection=PointerProperty(type=bpy.types.Collection, name="Snow Collection",
+                               description="The collection holding this scene's Snow objects"),
     show_advanced=BoolProperty(name="Advanced", default=False),
     follow_bake=BoolProperty(
         name="Show Latest Frame", default=True,

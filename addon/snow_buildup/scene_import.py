@@ -32,7 +32,7 @@ def import_level_sets(filepath, name="Snow Level Sets", grid_name="surface", seq
     """
     filepath = os.path.abspath(bpy.path.abspath(filepath))
     offset = half_voxel_offset(filepath, grid_name)
-    collection = collection or _snow_collection(bpy.context.scene)
+    collection = collection or snow_collection(bpy.context.scene)  # a new one: pass the scene's own
     volume = new_volume(filepath, name, sequence)
     volume_object = _object_with_data(name, volume, collection)
     volume_object.matrix_world = Matrix.Translation(offset)
@@ -130,15 +130,15 @@ def set_mesher_level(mesher, grid_name, threshold=0.0):
         modifier.threshold = threshold
 
 
-def show_cache(filepath, last, scene_start, grid_name, gap, volume_object=None, mesher=None):
+def show_cache(filepath, last, scene_start, grid_name, gap, collection, volume_object=None, mesher=None):
     """Play the bake whose frame 0 is ``filepath`` (snow_0000.vdb): files 0..``last``, file 0 at scene frame
-    ``scene_start``, as a Volume object and a snow mesh of ``grid_name`` pushed out by ``gap`` (m).
+    ``scene_start``, as a Volume object and a snow mesh of ``grid_name`` pushed out by ``gap`` (m), both in
+    ``collection`` (the scene's own).
 
     ``volume_object`` and ``mesher`` are the objects of an earlier call to reuse (None: new ones). The
     Volume datablock is always new, so a bake written again under the same file names shows its new grids.
     Returns (volume_object, mesher).
     """
-    collection = _snow_collection(bpy.context.scene)
     offset = half_voxel_offset(os.path.abspath(bpy.path.abspath(filepath)), grid_name)
     volume = new_volume(filepath, VOLUME_NAME, sequence=True, frames=(0, last), scene_start=scene_start)
     if volume_object is None or volume_object.type != "VOLUME":
@@ -191,8 +191,9 @@ def set_gap(mesher, gap):
         modifier.strength = gap
 
 
-def remove_objects(*objects):
-    """Delete the objects this add-on made (and their data when nothing else uses it)."""
+def remove_objects(*objects, collection=None):
+    """Delete the objects this add-on made (and their data when nothing else uses it), and ``collection``
+    once they leave it empty."""
     for ob in objects:
         if ob is None or not ob.get(GENERATED_KEY):
             continue
@@ -203,11 +204,14 @@ def remove_objects(*objects):
                 bpy.data.volumes.remove(data)
             elif isinstance(data, bpy.types.Mesh):
                 bpy.data.meshes.remove(data)
-    collection = bpy.data.collections.get(COLLECTION_NAME)
     # Free leaves no empty "Snow Buildup" behind, but never removes one a user filled or made.
-    if collection is not None and collection.get(GENERATED_KEY) and not collection.all_objects \
+    if collection is not None and is_generated(collection) and not collection.all_objects \
             and not collection.children:
         bpy.data.collections.remove(collection)
+
+
+def is_generated(collection):
+    return bool(collection.get(GENERATED_KEY))
 
 
 def _object_with_data(name, data, collection):
@@ -224,8 +228,9 @@ def _object_with_data(name, data, collection):
     return ob
 
 
-def _snow_collection(scene):
-    collection = bpy.data.collections.get(COLLECTION_NAME)
+def snow_collection(scene, collection=None):
+    """``collection`` (a scene's own Snow collection) or a new one, linked to ``scene``: each scene gets its
+    own, so no scene shows another's snow (Blender names a second one "Snow Buildup.001")."""
     if collection is None:
         collection = bpy.data.collections.new(COLLECTION_NAME)
         collection[GENERATED_KEY] = True

@@ -100,7 +100,7 @@ def test_second_scene_bakes_into_its_own_objects():
 
 
 def test_a_refused_bake_makes_no_objects():
-    first, second = state["first"], state["second"]
+    first = state["first"]
     third = bpy.data.scenes.new("Third")
     for name in ("Ground", "Sphere", "Box"):
         third.collection.objects.link(bpy.data.objects[name])

@@ -24,7 +24,20 @@ _notices = {}  # scene name -> what the last save could not do, shown in the pan
 
 
 def notice(scene):
-    return _notices.get(scene.name_full)
+    """What the panel should warn about the scene's cache folder: what the last save could not do, or that
+    a saved .blend still keeps its frames in the temporary folder (None: nothing)."""
+    if scene.name_full in _notices:
+        return _notices[scene.name_full]
+    if not bpy.data.filepath:
+        return None
+    try:
+        directory, temporary = baking.resolved_cache_directory(scene), baking.private_temp_directory()
+    except (ValueError, OSError):
+        return None
+    if directory.startswith(temporary + os.sep) and native.submodule("bake").cached_frames(directory) >= 0:
+        return (f"the frames are in the temporary folder {directory}, which the system may empty; move them "
+                f"next to the .blend and set the Cache there")
+    return None
 
 
 def sync(scene):

@@ -5,7 +5,7 @@
 Options (all optional):
 
 * ``--frames 1-24`` (scene frames Start-End; ``24`` means 1-24), ``--cache DIR`` (default: the scene's
-  Cache setting, ``//snow_cache/``), ``--objects A,B`` (default: the objects of the cached bake when it can
+  Cache setting, ``//snow_cache/<scene>/``), ``--objects A,B`` (default: the objects of the cached bake when it can
   be resumed, else the selected objects), ``--output snow|surface``, ``--free`` (free the cache first),
   ``--save [PATH]`` (save the .blend with the snow objects; PATH saves a copy elsewhere), and every
   setting of the panel as ``--voxel-size 0.05``, ``--temperature -8`` ... (units as in ``--help``).

@@ -313,11 +313,14 @@ def follow_cache(scene):
     if output_path(os.path.dirname(ob.data.filepath)) == directory:
         return
     cache.forget()
-    last = native.submodule("bake").cached_frames(directory)
-    if last >= 0:
-        show_frames(scene, last)
-    else:
-        ob.data.filepath = frame0_filepath(scene)
+    try:
+        last = native.submodule("bake").cached_frames(directory)
+        if last >= 0:
+            show_frames(scene, last)
+        else:
+            ob.data.filepath = frame0_filepath(scene)
+    except (ValueError, RuntimeError, OSError) as error:  # a property update must not raise
+        print(f"Snow: scene '{scene.name}': cannot show the frames of {directory}: {error}")
 
 
 def free(scene):

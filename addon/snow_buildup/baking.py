@@ -225,6 +225,8 @@ def finish(scene, job, shown=False):
     last = native.submodule("bake").cached_frames(job.directory)
     if last >= 0 and (shown or job.last_done >= 0):
         (extend_frames if shown else show_frames)(scene, last)
+    if props(scene).mesh_object is not None:
+        scene_import.set_preview(props(scene).mesh_object)  # the finished snow at full resolution
 
 
 # ---- the scene objects ---------------------------------------------------------------------------------
@@ -267,6 +269,11 @@ def extend_frames(scene, last):
         scene_import.extend_cache(p.volume_object, last)
 
 
+# While baking, the snow mesh is made at cells of this many voxels (scene_import.set_preview): each frame
+# that lands is meshed and drawn on the UI thread, and half the resolution draws in about a third of the time.
+PREVIEW_VOXELS = 2.0
+
+
 def apply_progress(scene, events, shown):
     """Bring the scene up to date with a bake's Progress values; returns whether the objects exist now.
 
@@ -280,6 +287,9 @@ def apply_progress(scene, events, shown):
         extend_frames(scene, last)
     else:
         show_frames(scene, last)
+    p = props(scene)
+    if p.mesh_object is not None:
+        scene_import.set_preview(p.mesh_object, PREVIEW_VOXELS * settings_table.rounded(p.voxel_size))
     if props(scene).follow_bake and any(e.kind == "frame" for e in events):
         scene.frame_current = props(scene).frame_start - 1 + last  # a live bake: the snow grows on screen
     return True

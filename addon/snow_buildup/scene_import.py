@@ -130,6 +130,26 @@ def set_mesher_level(mesher, grid_name, threshold=0.0):
         modifier.threshold = threshold
 
 
+def set_preview(mesher, voxel_size=None):
+    """Mesh the grid at ``voxel_size`` (m) instead of at its own voxels; None: at its own again.
+
+    While a bake runs, every frame that lands is meshed and drawn on Blender's main thread, which stalls
+    the UI meanwhile (measured on the demo scene in Xvfb: meshing ~0.09 s and a redraw ~0.18 s at the
+    grid's voxels, the redraw ~0.07 s at twice their size); a coarser preview keeps it responsive.
+    """
+    modifier = next((m for m in mesher.modifiers if m.type == "VOLUME_TO_MESH"), None)
+    if modifier is None:
+        return
+    if voxel_size is None:
+        if modifier.resolution_mode != "GRID":
+            modifier.resolution_mode = "GRID"
+        return
+    if modifier.resolution_mode != "VOXEL_SIZE":
+        modifier.resolution_mode = "VOXEL_SIZE"
+    if abs(modifier.voxel_size - voxel_size) > 1e-9:
+        modifier.voxel_size = voxel_size
+
+
 def show_cache(filepath, last, scene_start, grid_name, gap, collection, volume_object=None, mesher=None):
     """Play the bake whose frame 0 is ``filepath`` (snow_0000.vdb): files 0..``last``, file 0 at scene frame
     ``scene_start``, as a Volume object and a snow mesh of ``grid_name`` pushed out by ``gap`` (m), both in

@@ -1,0 +1,186 @@
+"""Driven by test_ui_stall.py in a real window (xvfb-run): how long Blender's main thread is kept from its
+events while the modal Accumulate Snow bakes the demo scene, and how soon Esc stops it.
+
+    xvfb-run -a blender --factory-startup --enable-event-simulate --window-geometry 0 0 800 600 \\
+        DEMO/scene.blend --python blender_tests/interactive_stall.py -- CACHE_DIR
+
+A 10 ms bpy.app.timers callback runs whenever the main loop is free: the gaps between its calls are the
+stalls (the add-on's work, Blender's evaluation of the new frame and every redraw, the viewport's
+anti-aliasing samples included). The operator's modal() is timed too: that part is the add-on's own.
+Bake A runs to the end; bake B gets Esc during its scan conversion, bake C after its second frame.
+Prints "RESULT name value" lines and "DRIVER OK"/"DRIVER FAILED"; exits 0 only if every check passed.
+"""
+
+import os
+import sys
+import time
+import traceback
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _support  # noqa: E402
+
+_support.setup_paths()
+
+import bpy  # noqa: E402
+
+import snow_buildup  # noqa: E402
+from snow_buildup import bake_job, baking, operators  # noqa: E402
+
+CACHE = sys.argv[sys.argv.index("--") + 1]
+TICK = 0.01
+STALL_LIMIT = 0.25  # the add-on's own main-thread time for one event
+# Any stall, Blender's own redraws included. In Xvfb every redraw is drawn in software (0.2-0.5 s on the demo
+# scene while the bake takes both cores), and the viewport's anti-aliasing redraws 8 times after each new
+# frame; so this bound is looser than the add-on's own (STALL_LIMIT), but a frozen UI still fails it.
+GAP_LIMIT = 1.5
+ESC_LIMIT = 1.0
+failures = []
+modal_seconds = []
+modal_ended = []
+
+
+def result(name, value):
+    print(f"RESULT {name} {value}", flush=True)
+
+
+def expect(condition, message):
+    if not condition:
+        failures.append(message)
+        print(f"CHECK FAILED: {message}", flush=True)
+
+
+def finish():
+    print("DRIVER OK" if not failures else f"DRIVER FAILED: {failures}", flush=True)
+    os._exit(0 if not failures else 1)
+
+
+def guarded(step):
+    def callback():
+        try:
+            return step()
+        except Exception:  # noqa: BLE001
+            traceback.print_exc()
+            failures.append(f"{getattr(step, '__name__', step)} raised")
+            finish()
+    return callback
+
+
+def _timed_modal():
+    modal = operators.SNOW_BUILDUP_OT_accumulate.modal
+
+    def timed(self, context, event):
+        start = time.perf_counter()
+        try:
+            return modal(self, context, event)
+        finally:
+            modal_seconds.append(time.perf_counter() - start)
+    operators.SNOW_BUILDUP_OT_accumulate.modal = timed
+    end_modal = operators.SNOW_BUILDUP_OT_accumulate._end_modal
+
+    def ended(self, context):
+        modal_ended.append(time.perf_counter())
+        return end_modal(self, context)
+    operators.SNOW_BUILDUP_OT_accumulate._end_modal = ended
+
+
+def invoke():
+    window = bpy.context.window_manager.windows[0]
+    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    with bpy.context.temp_override(window=window, area=area, region=region, screen=window.screen):
+        return bpy.ops.snow_buildup.accumulate("INVOKE_DEFAULT")
+
+
+def press_esc():
+    window = bpy.context.window_manager.windows[0]
+    window.event_simulate(type="ESC", value="PRESS")
+    window.event_simulate(type="ESC", value="RELEASE")
+
+
+class Watch:
+    """Ticks while a bake runs; ``esc_when(job)`` says when to press Esc; then(watch) runs after."""
+
+    def __init__(self, name, then, esc_when=None):
+        self.name, self.then, self.esc_when = name, then, esc_when
+        self.gaps, self.esc_at, self.job = [], None, bake_job.current()
+        self.last = time.perf_counter()
+        modal_seconds.clear()
+        modal_ended.clear()
+
+    def __call__(self):
+        now = time.perf_counter()
+        self.gaps.append(now - self.last)
+        self.last = now
+        if self.job.finished.is_set() and modal_ended:
+            self.ended = modal_ended[-1]
+            bpy.app.timers.register(guarded(lambda: self.then(self)), first_interval=0.2)
+            return None
+        if self.esc_when is not None and self.esc_at is None and self.esc_when(self.job):
+            self.esc_at = time.perf_counter()
+            self.frames_at_esc = self.job.last_done
+            press_esc()
+        return TICK
+
+    def report(self):
+        gaps = sorted(self.gaps)
+        result(f"{self.name}_outcome", self.job.outcome()[1])
+        result(f"{self.name}_ticks", len(gaps))
+        result(f"{self.name}_max_gap_s", f"{gaps[-1]:.3f}")
+        result(f"{self.name}_median_gap_s", f"{gaps[len(gaps) // 2]:.3f}")
+        result(f"{self.name}_gaps_over_0.25_s", sum(g > STALL_LIMIT for g in gaps))
+        result(f"{self.name}_max_modal_s", f"{max(modal_seconds):.4f}")
+        expect(max(modal_seconds) <= STALL_LIMIT, f"{self.name}: modal() took {max(modal_seconds):.3f} s")
+        expect(gaps[-1] <= GAP_LIMIT, f"{self.name}: the main loop stalled {gaps[-1]:.3f} s")
+        if self.esc_at is not None:
+            stop = self.job.ended - self.esc_at
+            result(f"{self.name}_esc_to_worker_end_s", f"{stop:.3f}")
+            result(f"{self.name}_esc_to_modal_end_s", f"{self.ended - self.esc_at:.3f}")
+            result(f"{self.name}_frames_at_esc", self.frames_at_esc)
+            expect(stop <= ESC_LIMIT, f"{self.name}: Esc took {stop:.3f} s to stop the bake")
+            expect("canceled" in self.job.outcome()[1], self.job.outcome()[1])
+
+
+def step_a():
+    p = baking.props(bpy.context.scene)
+    p.cache_directory = CACHE
+    expect(invoke() == {"RUNNING_MODAL"}, "A: invoke")
+    bpy.app.timers.register(guarded(Watch("a", check_a)), first_interval=TICK)
+
+
+def check_a(watch):
+    watch.report()
+    p = baking.props(bpy.context.scene)
+    expect(watch.job.succeeded and baking.cache_info(bpy.context.scene).complete, "A: not complete")
+    modifier = next(m for m in p.mesh_object.modifiers if m.type == "VOLUME_TO_MESH")
+    result("a_resolution_after_bake", modifier.resolution_mode)
+    expect(modifier.resolution_mode == "GRID", "A: the finished snow is still the coarse preview")
+    bpy.ops.snow_buildup.free()
+    expect(invoke() == {"RUNNING_MODAL"}, "B: invoke")
+    # Esc while frame 0 (the scan conversion) runs.
+    bpy.app.timers.register(guarded(Watch("b", check_b, esc_when=lambda job: job.last_done < 0)),
+                            first_interval=TICK)
+
+
+def check_b(watch):
+    watch.report()
+    expect(watch.frames_at_esc < 0, "B: Esc came after the scan conversion")
+    bpy.ops.snow_buildup.free()
+    expect(invoke() == {"RUNNING_MODAL"}, "C: invoke")
+    bpy.app.timers.register(guarded(Watch("c", check_c, esc_when=lambda job: job.last_done >= 2)),
+                            first_interval=TICK)
+
+
+def check_c(watch):
+    watch.report()
+    finish()
+
+
+def watchdog():
+    failures.append("timed out")
+    finish()
+
+
+_timed_modal()
+snow_buildup.register()
+bpy.app.timers.register(guarded(step_a), first_interval=1.0)
+bpy.app.timers.register(watchdog, first_interval=75.0)

@@ -40,3 +40,36 @@ TEST(WindField, NoAirPassesAClosedFaceAndTheFlowIsDivergenceFree)
     EXPECT_LT(field.maxClosedFaceFlux(), 1e-6);
     EXPECT_LT(field.maxDivergence(), 1e-3);
 }
+
+TEST(WindField, CountsTheShareOfCellsChangedSinceTheLastSolve)
+{
+    // Simulation re-solves only once this share passes kWindResolveShare: it must count every change
+    // since the last solve, across classifications, and start again at 0 after a solve.
+    ScanOptions o;
+    o.voxelSize = 0.05;
+    o.halfWidthVoxels = 3.0;
+    const auto block = test::box({-0.3f, -0.3f, 0.0f}, {0.3f, 0.3f, 0.5f});
+    const openvdb::FloatGrid::Ptr solid = scanConvert({block}, o);
+    WindSettings w;
+    w.speed = 2.0;
+    w.resolution = 24;
+    WindField field(WindField::sceneBounds(*solid), w);
+    field.classify(*solid);
+    EXPECT_GT(field.unsolvedShare(), 0.0);
+    field.solve();
+    EXPECT_EQ(field.unsolvedShare(), 0.0);
+    EXPECT_FALSE(field.classify(*solid));  // the same solid: nothing changed
+    EXPECT_EQ(field.unsolvedShare(), 0.0);
+    // A lump on the roof changes a few cells; a second one adds to the count.
+    const openvdb::FloatGrid::Ptr lump = scanConvert({block, test::box({-0.1f, -0.1f, 0.5f}, {0.1f, 0.1f, 0.6f})}, o);
+    EXPECT_TRUE(field.classify(*lump));
+    const double one = field.unsolvedShare();
+    EXPECT_GT(one, 0.0);
+    EXPECT_LT(one, 0.05);
+    const openvdb::FloatGrid::Ptr two = scanConvert({block, test::box({-0.1f, -0.1f, 0.5f}, {0.1f, 0.1f, 0.6f}),
+                                                     test::box({0.1f, 0.1f, 0.5f}, {0.3f, 0.3f, 0.7f})}, o);
+    EXPECT_TRUE(field.classify(*two));
+    EXPECT_GT(field.unsolvedShare(), one);
+    field.solve();
+    EXPECT_EQ(field.unsolvedShare(), 0.0);
+}

@@ -36,6 +36,13 @@ using namespace _internal;
 // whole voxel, packages only a few voxels across dropped ~9% of their snow this way; at a quarter, ~2%.
 constexpr double kDefaultMinVoxels = 0.25;
 
+// The share of the wind cells (and faces) whose solid classification may change before the wind is
+// solved again. Figure 12 (64^3 cells, 10 frames of 3 cm) changes 0.03-0.7% a frame and re-solved in every
+// frame; at 1% it re-solves in frames 1, 4, 6 and 8 and its wind stage takes 0.56x the time, while the mean
+// windward/leeward depth ratio stays 1.675 (1.676 re-solving every frame, 1.682 with another seed) and
+// the depth map differs by 0.036 m on average, half what another seed changes (0.072 m).
+constexpr double kWindResolveShare = 0.01;
+
 class Stopwatch
 {
 public:
@@ -482,8 +489,10 @@ std::shared_ptr<WindField> Simulation::updatedWind(const openvdb::FloatGrid& sur
     if (mSettings.wind.speed <= 0.0) return nullptr;
     auto wind = mWind ? std::make_shared<WindField>(*mWind)
                       : std::make_shared<WindField>(WindField::sceneBounds(*mSolid), mSettings.wind);
-    // Re-solved, warm-started from the last field, only when snow changed which cells are solid.
-    if (wind->classify(surface) || !wind->solved()) {
+    // Re-solved, warm-started from the last field, only once snow has changed which cells and faces are
+    // solid by more than kWindResolveShare of the cells.
+    wind->classify(surface);
+    if (!wind->solved() || wind->unsolvedShare() > kWindResolveShare) {
         stats.wind = wind->solve(interrupter);
         stats.windSolved = true;
     }

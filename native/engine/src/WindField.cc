@@ -279,13 +279,17 @@ bool WindField::classify(const openvdb::FloatGrid& surface)
         });
     }
 
-    bool changed = cells != mCell;
+    std::int64_t changes = 0;
+    for (std::size_t c = 0; c < cells.size(); ++c) changes += cells[c] != mCell[c];
     mCell.swap(cells);
     for (int axis = 0; axis < 3; ++axis) mClosed[axis].swap(closed[axis]);
     closeFacesOfSolidCells();
-    for (int axis = 0; axis < 3; ++axis) changed |= mClosed[axis] != closed[axis];
-    if (changed) cellsChanged();
-    return changed;
+    for (int axis = 0; axis < 3; ++axis) {
+        for (std::size_t f = 0; f < closed[axis].size(); ++f) changes += mClosed[axis][f] != closed[axis][f];
+    }
+    if (changes > 0) cellsChanged();
+    mUnsolvedChanges += changes;
+    return changes > 0;
 }
 
 bool WindField::faceIsFree(int axis, int i, int j, int k) const
@@ -520,6 +524,7 @@ WindSolveStats WindField::solve(Interrupter* interrupter)
         stats.converged = true;
     }
     mSolved = true;
+    mUnsolvedChanges = 0;
     stats.maxDivergence = maxDivergence();
     stats.solidCells = std::count(mCell.begin(), mCell.end(), Cell::Solid);
     stats.thinFaces = mThinFaces;
@@ -601,6 +606,7 @@ void WindField::importState(const openvdb::GridPtrVec& grids)
     closeFacesOfSolidCells();
     cellsChanged();
     mSolved = true;
+    mUnsolvedChanges = 0;
 }
 
 } // namespace snow

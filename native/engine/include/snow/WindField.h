@@ -92,6 +92,9 @@ public:
     void importState(const openvdb::GridPtrVec& grids);
     /// True once solve() ran (or a solved state was imported).
     bool solved() const { return mSolved; }
+    /// Cells and faces whose classification changed since the last solve (or import), as a share of
+    /// the cells: how far the solved field is from the scene it now has.
+    double unsolvedShare() const { return double(mUnsolvedChanges) / double(mCell.size()); }
 
 private:
     enum class Cell : std::uint8_t { Fluid, Boundary, Solid };
@@ -140,6 +143,7 @@ private:
     std::shared_ptr<const _internal::PressureSystem> mSystem;
     std::vector<float> mPressure;
     bool mSolved = false;
+    std::int64_t mUnsolvedChanges = 0;  ///< see unsolvedShare()
     Interrupter* mInterrupter = nullptr;  ///< of the solve() running, polled by project()
 };
 

@@ -54,6 +54,32 @@ def check(condition, message):
         raise AssertionError(message)
 
 
+def run_driver_in_window(driver, args, blend=None, env=None):
+    """Run an interactive driver (see _driver.py) in a real Blender window under xvfb-run, print its
+    RESULT and CHECK lines and check that it passed; False (skipped, said why) without xvfb-run."""
+    import bpy
+    import shutil
+    import subprocess
+
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None:
+        print("     skipped: no xvfb-run (Debian package xvfb)")
+        return False
+    # A small window: Xvfb draws in software, and a large one makes every redraw slow.
+    command = [xvfb, "-a", bpy.app.binary_path, "--factory-startup", "--enable-event-simulate",
+               "--window-geometry", "0", "0", "800", "600"] + ([blend] if blend else []) + \
+              ["--python", driver, "--"] + list(args)
+    env = env or dict(os.environ, SNOWBUILD_PYTHONPATH=build_python_dir())
+    run = subprocess.run(command, capture_output=True, text=True, timeout=85, env=env)
+    output = run.stdout + run.stderr
+    for line in run.stdout.splitlines():
+        if line.startswith(("RESULT", "CHECK", "DRIVER")):
+            print(f"     {line}")
+    check("Traceback" not in output, f"the driver raised:\n{output[-3000:]}")
+    check(run.returncode == 0 and "DRIVER OK" in run.stdout, f"exit {run.returncode}:\n{output[-3000:]}")
+    return True
+
+
 def clear_scene():
     import bpy
 

@@ -15,10 +15,10 @@ Prints "RESULT name value" lines and "DRIVER OK"/"DRIVER FAILED"; exits 0 only i
 import os
 import sys
 import time
-import traceback
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _support  # noqa: E402
+from _driver import expect, failures, finish, guarded, log, result  # noqa: E402
 
 _support.setup_paths()
 
@@ -31,38 +31,6 @@ CACHE = sys.argv[sys.argv.index("--") + 1]
 DX = 0.02
 FRAMES_A, FRAMES_B, FRAMES_C = 6, 40, 5
 TICK = 0.02
-failures = []
-log = {}
-
-
-def result(name, value):
-    log[name] = value
-    print(f"RESULT {name} {value}", flush=True)
-
-
-def expect(condition, message):
-    if not condition:
-        failures.append(message)
-        print(f"CHECK FAILED: {message}", flush=True)
-
-
-def finish():
-    print("DRIVER OK" if not failures else f"DRIVER FAILED: {failures}", flush=True)
-    os._exit(0 if not failures else 1)
-
-
-def guarded(step):
-    """A timer callback that ends the run on any exception (Blender would only print it)."""
-    name = getattr(step, "__name__", type(step).__name__)
-
-    def callback():
-        try:
-            return step()
-        except Exception:  # noqa: BLE001
-            traceback.print_exc()
-            failures.append(f"{name} raised")
-            finish()
-    return callback
 
 
 def override():

@@ -14,10 +14,10 @@ Prints "RESULT name value" lines and "DRIVER OK"/"DRIVER FAILED"; exits 0 only i
 import os
 import sys
 import time
-import traceback
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _support  # noqa: E402
+from _driver import expect, failures, finish, guarded, result  # noqa: E402
 
 _support.setup_paths()
 
@@ -34,35 +34,8 @@ STALL_LIMIT = 0.25  # the add-on's own main-thread time for one event
 # frame; so this bound is looser than the add-on's own (STALL_LIMIT), but a frozen UI still fails it.
 GAP_LIMIT = 1.5
 ESC_LIMIT = 1.0
-failures = []
 modal_seconds = []
 modal_ended = []
-
-
-def result(name, value):
-    print(f"RESULT {name} {value}", flush=True)
-
-
-def expect(condition, message):
-    if not condition:
-        failures.append(message)
-        print(f"CHECK FAILED: {message}", flush=True)
-
-
-def finish():
-    print("DRIVER OK" if not failures else f"DRIVER FAILED: {failures}", flush=True)
-    os._exit(0 if not failures else 1)
-
-
-def guarded(step):
-    def callback():
-        try:
-            return step()
-        except Exception:  # noqa: BLE001
-            traceback.print_exc()
-            failures.append(f"{getattr(step, '__name__', step)} raised")
-            finish()
-    return callback
 
 
 def _timed_modal():

@@ -22,8 +22,7 @@ FRAMES = 6
 
 
 def test_ui_stalls_during_a_bake_of_the_demo_scene():
-    xvfb = shutil.which("xvfb-run")
-    if xvfb is None:
+    if shutil.which("xvfb-run") is None:
         print("     skipped: no xvfb-run (Debian package xvfb)")
         return
     env = dict(os.environ, SNOWBUILD_PYTHONPATH=_support.build_python_dir())
@@ -31,17 +30,8 @@ def test_ui_stalls_during_a_bake_of_the_demo_scene():
                             "--out", TMP, "--frames", str(FRAMES)], capture_output=True, text=True, timeout=60,
                            env=env)
     check(scene.returncode == 0, f"demo_scene.py: {scene.stdout[-2000:]}{scene.stderr[-2000:]}")
-    command = [xvfb, "-a", bpy.app.binary_path, "--factory-startup", "--enable-event-simulate",
-               "--window-geometry", "0", "0", "800", "600", os.path.join(TMP, "scene.blend"),
-               "--python", DRIVER, "--", os.path.join(TMP, "cache")]
-    run = subprocess.run(command, capture_output=True, text=True, timeout=85, env=env)
-    output = run.stdout + run.stderr
-    for line in run.stdout.splitlines():
-        if line.startswith(("RESULT", "CHECK", "DRIVER")):
-            print(f"     {line}")
-    check("Traceback" not in output, f"the driver raised:\n{output[-3000:]}")
-    check(run.returncode == 0 and "DRIVER OK" in run.stdout, f"exit {run.returncode}:\n{output[-3000:]}")
-
+    _support.run_driver_in_window(DRIVER, [os.path.join(TMP, "cache")], blend=os.path.join(TMP, "scene.blend"),
+                                  env=env)
 
 try:
     _support.run(test_ui_stalls_during_a_bake_of_the_demo_scene)

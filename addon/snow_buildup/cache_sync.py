@@ -16,7 +16,7 @@ import os
 
 import bpy
 
-from . import baking, cache, native, scene_import
+from . import app_handlers, baking, cache, native, scene_import
 from .mesh_export import GENERATED_KEY
 
 _to_move = {}  # scene name -> its cache directory in the unsaved document's temporary folder
@@ -157,12 +157,8 @@ _HANDLERS = (("save_pre", _on_save_pre), ("save_post", _on_save_post), ("load_po
 
 
 def register():
-    for name, handler in _HANDLERS:
-        getattr(bpy.app.handlers, name).append(handler)
+    app_handlers.add(_HANDLERS)
 
 
 def unregister():
-    for name, handler in _HANDLERS:
-        handlers = getattr(bpy.app.handlers, name)
-        if handler in handlers:
-            handlers.remove(handler)
+    app_handlers.remove(_HANDLERS)

@@ -10,7 +10,7 @@ import time
 
 import bpy
 
-from . import bake_job, mesh_export, native
+from . import app_handlers, bake_job, mesh_export, native
 
 QUIET_SECONDS = 0.3
 
@@ -124,15 +124,11 @@ _HANDLERS = (("depsgraph_update_post", _on_depsgraph_update), ("load_post", _on_
 
 
 def register():
-    for name, handler in _HANDLERS:
-        getattr(bpy.app.handlers, name).append(handler)
+    app_handlers.add(_HANDLERS)
 
 
 def unregister():
-    for name, handler in _HANDLERS:
-        handlers = getattr(bpy.app.handlers, name)
-        if handler in handlers:
-            handlers.remove(handler)
+    app_handlers.remove(_HANDLERS)
     if bpy.app.timers.is_registered(_export_when_quiet):
         bpy.app.timers.unregister(_export_when_quiet)
     _digests.clear()

@@ -239,10 +239,15 @@ void BM_ReinitializeChanged(benchmark::State& state)
     for (auto _ : state) {
         state.PauseTiming();
         for (const DepositShape& shape : shapes) applyDeposit(*work, *changed, shape);
+        const openvdb::MaskGrid::Ptr written = changed->deepCopy();
         state.ResumeTiming();
         voxels += double(reinitializeChanged(*work, *changed));
         state.PauseTiming();
-        restore(*work, *g.grid, *changed);  // the mask now covers the re-initialized voxels too
+        // What the deposits wrote and what was re-initialized: the mask is clipped to the voxels near
+        // the surface, the deposits wrote the band's whole thickness.
+        written->tree().topologyUnion(changed->tree());
+        changed->clear();
+        restore(*work, *g.grid, *written);
         state.ResumeTiming();
     }
     if (!sameAsPristine(*work, *g.grid)) state.SkipWithError("restoring the ground between buffers failed");

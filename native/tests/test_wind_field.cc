@@ -70,6 +70,10 @@ TEST(WindField, CountsTheShareOfCellsChangedSinceTheLastSolve)
                                                      test::box({0.1f, 0.1f, 0.5f}, {0.3f, 0.3f, 0.7f})}, o);
     EXPECT_TRUE(field.classify(*two));
     EXPECT_GT(field.unsolvedShare(), one);
+    // A resumed run carries the count on, so it re-solves in the same frames as an uninterrupted one.
+    WindField resumed(WindField::sceneBounds(*solid), w);
+    resumed.importState(field.exportState());
+    EXPECT_EQ(resumed.unsolvedShare(), field.unsolvedShare());
     field.solve();
     EXPECT_EQ(field.unsolvedShare(), 0.0);
 }

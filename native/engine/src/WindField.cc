@@ -560,6 +560,8 @@ openvdb::GridPtrVec WindField::exportState() const
         for (int axis = 0; axis < 3; ++axis) bits |= int(mClosed[axis][faceIndex(axis, i, j, k)]) << axis;
         return float(bits);
     });
+    // So that a resumed run re-solves in the same frames as an uninterrupted one.
+    grids.front()->insertMeta(kUnsolvedChangesMeta, openvdb::Int64Metadata(mUnsolvedChanges));
     return grids;
 }
 
@@ -594,7 +596,7 @@ void WindField::importState(const openvdb::GridPtrVec& grids)
     });
     for (int axis = 0; axis < 3; ++axis) std::fill(mClosed[axis].begin(), mClosed[axis].end(), 0);
     // A state saved before faces were classified has no closed faces: its thin solids come back at the
-    // next classify(), which then reports the change and re-solves.
+    // next classify(), and the field counts as unsolved (share 1) so that it re-solves then.
     const bool hasClosed = std::any_of(grids.begin(), grids.end(),
                                        [](const openvdb::GridBase::Ptr& g) { return g && g->getName() == kStateNames[5]; });
     if (hasClosed) {
@@ -606,7 +608,8 @@ void WindField::importState(const openvdb::GridPtrVec& grids)
     closeFacesOfSolidCells();
     cellsChanged();
     mSolved = true;
-    mUnsolvedChanges = 0;
+    const auto saved = find(kStateNames[0])->getMetadata<openvdb::Int64Metadata>(kUnsolvedChangesMeta);
+    mUnsolvedChanges = !hasClosed ? std::int64_t(mCell.size()) : saved ? std::max<std::int64_t>(saved->value(), 0) : 0;
 }
 
 } // namespace snow

@@ -100,6 +100,7 @@ private:
     enum class Cell : std::uint8_t { Fluid, Boundary, Solid };
     static constexpr const char* kStateNames[6] = {"wind_x", "wind_y", "wind_z", "wind_p", "wind_solid",
                                                    "wind_closed"};
+    static constexpr const char* kUnsolvedChangesMeta = "wind_unsolved_changes";  ///< on wind_x
 
     std::size_t cellIndex(int i, int j, int k) const { return (std::size_t(k) * mN[1] + j) * mN[0] + i; }
     std::size_t faceIndex(int axis, int i, int j, int k) const

@@ -298,6 +298,28 @@ def test_bad_mesh_files_are_refused_naming_them(tmp_path, case, name, text, frag
     assert fragment in proc.stderr and ("'thing'" in proc.stderr or name in proc.stderr), proc.stderr
 
 
+@pytest.mark.parametrize("name, size, fragment", [
+    ("zeros.off", 300 << 20, "over the 8 GiB memory budget"),  # sparse: refused before it is read
+    ("zeros.obj", 1 << 20, "is NUL: this is not a text mesh file"),
+    ("zeros.ply", 1 << 20, "PLY"),
+])
+def test_a_huge_or_binary_text_mesh_is_refused_in_bounded_memory(tmp_path, name, size, fragment):
+    with open(tmp_path / name, "wb") as f:
+        f.truncate(size)  # all NUL bytes
+    (tmp_path / "scene.json").write_text(f'{{"objects": [{{"name": "thing", "mesh": "{name}"}}]}}')
+    script = ("import resource, subprocess, sys\n"
+              "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
+              "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+              "sys.stderr.write(p.stderr)\n")
+    proc = subprocess.run([sys.executable, "-c", script, sys.executable, "-m", "snowbuild", "run",
+                           str(tmp_path / "scene.json"), "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, env=dict(os.environ), timeout=120)
+    code, peak_kib = map(int, proc.stdout.split())
+    assert code == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert fragment in proc.stderr and name in proc.stderr and len(proc.stderr) < 600, proc.stderr
+    assert peak_kib < 400 << 10  # the 256 MB file of NUL bytes took 5.4 GB before
+
+
 def test_out_that_is_a_file_says_so(tmp_path):
     (tmp_path / "afile").write_text("mine")
     proc = run_cli("run", SCENE, "--out", tmp_path / "afile")

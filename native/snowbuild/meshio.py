@@ -88,9 +88,32 @@ def _fail(path: str, what: str, line: int | None = None) -> MeshFileError:
     return MeshFileError(f"{where}: {what}")
 
 
+# Parsing a text mesh takes about 28 times the file's size in Python objects (a 27 MiB OFF peaked at
+# 750 MiB), so a text file is refused before it is read where that would pass the memory budget that
+# scan conversion keeps by default; binary PLY is parsed by numpy at about its own size.
+TEXT_PARSE_FACTOR = 32
+MEMORY_BUDGET_BYTES = 8 << 30
+
+
+def _check_text_budget(path: str, size: int) -> None:
+    if size * TEXT_PARSE_FACTOR > MEMORY_BUDGET_BYTES:
+        raise _fail(path, f"a text mesh of {size / 2**20:.0f} MiB would take about "
+                          f"{size * TEXT_PARSE_FACTOR / 2**30:.0f} GiB to read, over the "
+                          f"{MEMORY_BUDGET_BYTES >> 30} GiB memory budget; save it as binary PLY")
+
+
+def _check_no_nul(path: str, data: bytes, offset: int = 0) -> None:
+    nul = data.find(b"\0", offset)
+    if nul >= 0:
+        raise _fail(path, f"byte {nul} is NUL: this is not a text mesh file (a binary or damaged file "
+                          f"with a text mesh's extension?)")
+
+
 def _read_text(path: str) -> str:
     with open(path, "rb") as f:
+        _check_text_budget(path, os.fstat(f.fileno()).st_size)
         data = f.read()
+    _check_no_nul(path, data)
     return data.decode("utf-8", errors="replace")
 
 
@@ -451,6 +474,8 @@ def read_ply(path: str | os.PathLike) -> MeshArrays:
 
     values: dict[str, dict[str, object]] = {}
     if fmt == "ascii":
+        _check_text_budget(path, len(data) - body)
+        _check_no_nul(path, data, body)
         text = data[body:].decode("ascii", errors="replace")
         header_lines = data[:body].count(b"\n")
         lines = [(header_lines + i, ln.split()) for i, ln in enumerate(text.splitlines(), start=1)]

@@ -140,6 +140,30 @@ def test_a_swapped_or_damaged_vdb_is_refused_naming_it_and_never_deleted(baked, 
         assert kept == []
 
 
+@pytest.mark.parametrize("planted", ["frame 1's VDB as frame 4", "a VDB of nothing as frame 5"])
+def test_a_vdb_with_no_json_is_never_overwritten_unless_the_bake_wrote_it(baked, planted):
+    out = baked
+    if planted.endswith("frame 4"):
+        victim = out / "snow_0004.vdb"
+        shutil.copyfile(out / "snow_0001.vdb", victim)  # this scene, but frame 1: not a killed frame 4
+    else:
+        victim = out / "snow_0005.vdb"
+        snowbuild.write_vdb(str(victim), [], {"made_by": "someone else"})
+    before = victim.read_bytes()
+    proc = run_cli("run", SCENE, "--out", out, "--frames", "1-5")
+    assert proc.returncode == 2, proc.stderr
+    assert f"{victim.name} is not a frame this bake wrote (there is no {victim.stem}.json for it)" in proc.stderr
+    assert victim.read_bytes() == before and readable_frames(out) == [0, 1, 2, 3]
+
+
+def test_a_killed_bakes_last_vdb_without_its_json_is_written_again(baked):
+    out = baked
+    (out / "snow_0003.json").unlink()  # killed between frame 3's VDB and its JSON
+    proc = run_cli("run", SCENE, "--out", out, "--frames", "1-4")
+    assert proc.returncode == 0, proc.stderr
+    assert readable_frames(out) == [0, 1, 2, 3, 4]
+
+
 def test_the_next_bake_removes_a_killed_bakes_temporaries(baked):
     out = baked
     for name in ("snow_0004.vdb.tmp99999", "snow_0004.json.tmp99999", "snow_0002.wind.vdb.tmp1"):

@@ -438,6 +438,14 @@ PYBIND11_MODULE(_core, m)
         }
         return py::make_tuple(grids, fromMetaMap(*contents.meta));
     }, py::arg("path"));
+    m.def("read_vdb_metadata", [](const std::string& path) {
+        openvdb::MetaMap::Ptr meta;
+        {
+            py::gil_scoped_release release;
+            meta = snow::readVdbMetadata(path);
+        }
+        return fromMetaMap(*meta);
+    }, py::arg("path"));
     m.def("angle_of_repose", &snow::angleOfRepose, py::arg("temperature"));
     m.def("shape_height", &snow::ShapeFunction::stableHeight, py::arg("radius"), py::arg("theta"),
           py::arg("theta_aor"));

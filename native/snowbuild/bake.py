@@ -380,6 +380,28 @@ class Bake:
             raise CacheMismatch(f"{mismatch}; bake into a new directory or free this cache first")
         return k, frames
 
+    def _refuse_foreign_frames(self, k: int, last: int) -> None:
+        """Frames k+1..last will be written: a file already under one of their names that this bake cannot
+        show it wrote (no JSON binds it) is another's, and is never overwritten. The one exception is a
+        killed bake's last frame, k+1, whose .vdb was renamed into place before its JSON: its own metadata
+        (read alone, not its grids) names that frame and this scene."""
+        for n in range(k + 1, last + 1):
+            for ext in ("vdb", "wind.vdb"):
+                path = frame_path(self.directory, n, ext)
+                if not os.path.lexists(path):
+                    continue
+                if n == k + 1 and not os.path.islink(path) and os.path.isfile(path):
+                    try:
+                        meta = _core.read_vdb_metadata(path)
+                    except (OSError, RuntimeError, ValueError):
+                        meta = {}
+                    ours = meta.get("frame") == n and (ext == "wind.vdb" or meta.get("scene_digest") == self.digest)
+                    if ours:
+                        continue
+                json_name = os.path.basename(frame_path(self.directory, n, "json"))
+                raise CacheMismatch(f"{path} is not a frame this bake wrote (there is no {json_name} for it), so "
+                                    f"it is left as it is; move it away or bake into another directory")
+
     def _remove_stale_temporaries(self) -> None:
         """Temporaries of a killed bake (snow_NNNN.vdb.tmpPID): with the lock held, none is being written."""
         for name in os.listdir(self.directory):
@@ -446,6 +468,7 @@ class Bake:
         k, frames = self._check_cache()
         for n in range(k + 1):
             _verify_frame_files(self.directory, n, frames[n], digest=n == k)  # frame k is read back
+        self._refuse_foreign_frames(k, last)
         result = BakeResult(first, last, [], k if k >= 0 else None)
         if k >= last:
             result.message = f"frames {first}-{last} are already in {self.directory}"

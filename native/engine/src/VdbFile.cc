@@ -160,4 +160,18 @@ VdbContents readVdb(const std::string& path)
     return contents;
 }
 
+openvdb::MetaMap::Ptr readVdbMetadata(const std::string& path)
+{
+    initializeOpenVdb();
+    try {
+        openvdb::io::File file(path);
+        file.open();  // delayed loading: the grids stay on disk
+        openvdb::MetaMap::Ptr meta = file.getMetadata();
+        file.close();
+        return meta;
+    } catch (const std::exception& e) {
+        throw FileError("cannot read '" + path + "': " + e.what());
+    }
+}
+
 } // namespace snow

@@ -32,4 +32,9 @@ struct VdbContents
 /// Read all grids and the file metadata of @a path. Throws FileError when it is missing or unreadable.
 VdbContents readVdb(const std::string& path);
 
+/// Read only the file metadata of @a path (its header and grid descriptors, not the grids): cheap for
+/// any file, so a file of unknown origin can be identified before anything large is read. Throws
+/// FileError when it is missing or unreadable.
+openvdb::MetaMap::Ptr readVdbMetadata(const std::string& path);
+
 } // namespace snow

@@ -75,7 +75,7 @@ class Watch:
 
     def __init__(self, name, then, esc_when=None):
         self.name, self.then, self.esc_when = name, then, esc_when
-        self.gaps, self.esc_at, self.job = [], None, bake_job.current()
+        self.gaps, self.esc_at, self.frames_at_esc, self.job = [], None, None, bake_job.current()
         self.last = time.perf_counter()
         modal_seconds.clear()
         modal_ended.clear()
@@ -89,10 +89,13 @@ class Watch:
             bpy.app.timers.register(guarded(lambda: self.then(self)), first_interval=0.2)
             return None
         if self.esc_when is not None and self.esc_at is None and self.esc_when(self.job):
-            self.esc_at = time.perf_counter()
-            self.frames_at_esc = self.job.last_done
-            press_esc()
+            self.press_esc()
         return TICK
+
+    def press_esc(self):
+        self.esc_at = time.perf_counter()
+        self.frames_at_esc = self.job.last_done
+        press_esc()
 
     def report(self):
         gaps = sorted(self.gaps)
@@ -129,14 +132,16 @@ def check_a(watch):
     expect(modifier.resolution_mode == "GRID", "A: the finished snow is still the coarse preview")
     bpy.ops.snow_buildup.free()
     expect(invoke() == {"RUNNING_MODAL"}, "B: invoke")
-    # Esc while frame 0 (the scan conversion) runs.
-    bpy.app.timers.register(guarded(Watch("b", check_b, esc_when=lambda job: job.last_done < 0)),
-                            first_interval=TICK)
+    # Esc while frame 0 (the scan conversion) runs: pressed at once, since the first tick may come only
+    # after the demo scene's quick scan conversion (the bake then ran to the end without an Esc).
+    watch = Watch("b", check_b)
+    watch.press_esc()
+    bpy.app.timers.register(guarded(watch), first_interval=TICK)
 
 
 def check_b(watch):
     watch.report()
-    expect(watch.frames_at_esc < 0, "B: Esc came after the scan conversion")
+    expect(watch.frames_at_esc is not None and watch.frames_at_esc < 0, "B: Esc came after the scan conversion")
     bpy.ops.snow_buildup.free()
     expect(invoke() == {"RUNNING_MODAL"}, "C: invoke")
     bpy.app.timers.register(guarded(Watch("c", check_c, esc_when=lambda job: job.last_done >= 2)),

@@ -8,6 +8,8 @@ every check passed); _support.run_driver_in_window() runs it and checks that.
 import os
 import traceback
 
+import bpy
+
 failures = []
 log = {}
 
@@ -40,3 +42,14 @@ def guarded(step):
             failures.append(f"{name} raised")
             finish()
     return callback
+
+
+def _watchdog():
+    failures.append("timed out")
+    finish()
+
+
+def start(first_step, delay, timeout=75.0):
+    """Run ``first_step`` (guarded) after ``delay`` seconds, and end the run as failed after ``timeout``."""
+    bpy.app.timers.register(guarded(first_step), first_interval=delay)
+    bpy.app.timers.register(_watchdog, first_interval=timeout)

@@ -18,7 +18,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _support  # noqa: E402
-from _driver import expect, failures, finish, guarded, log, result  # noqa: E402
+import _driver  # noqa: E402
+from _driver import expect, finish, guarded, log, result  # noqa: E402
 
 _support.setup_paths()
 
@@ -227,12 +228,6 @@ def check_c():
     finish()
 
 
-def watchdog():
-    failures.append("timed out")
-    finish()
-
-
 _record_panel_states()
 snow_buildup.register()
-bpy.app.timers.register(guarded(step_a), first_interval=0.5)
-bpy.app.timers.register(watchdog, first_interval=75.0)
+_driver.start(step_a, 0.5)

@@ -17,7 +17,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _support  # noqa: E402
-from _driver import expect, failures, finish, guarded, result  # noqa: E402
+import _driver  # noqa: E402
+from _driver import expect, finish, guarded, result  # noqa: E402
 
 _support.setup_paths()
 
@@ -153,12 +154,6 @@ def check_c(watch):
     finish()
 
 
-def watchdog():
-    failures.append("timed out")
-    finish()
-
-
 _timed_modal()
 snow_buildup.register()
-bpy.app.timers.register(guarded(step_a), first_interval=1.0)
-bpy.app.timers.register(watchdog, first_interval=75.0)
+_driver.start(step_a, 1.0)

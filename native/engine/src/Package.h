@@ -60,11 +60,11 @@ constexpr double kHoldFloor = 0.25;
 constexpr double kHoldInwardSlope = 45.0;
 constexpr double kHoldInwardMargin = 15.0;
 
-/// A sphere of snow of a given volume; its radius follows from the volume.
 /// Packages one frame may emit: 10 million take about 0.6 GB with their trace state. A scene whose patch
 /// needs more (objects kilometres apart, a tiny radius) is refused before the allocation, not swapped.
 constexpr std::int64_t kMaxPackagesPerFrame = 10'000'000;
 
+/// A sphere of snow of a given volume; its radius follows from the volume.
 struct Package
 {
     openvdb::Vec3d position;

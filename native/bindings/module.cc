@@ -426,18 +426,21 @@ PYBIND11_MODULE(_core, m)
         snow::writeVdbAtomic(path, vec, meta);
     }, py::arg("path"), py::arg("grids"), py::arg("metadata") = py::dict());
 
-    m.def("read_vdb", [](const std::string& path) {
+    m.def("read_vdb", [](const std::string& path, double budget) {
+        snow::VdbReadOptions options;
+        if (!(budget > 0.0)) throw snow::InvalidInput("memory_budget must be a positive number of bytes");
+        options.memoryBudgetBytes = budget >= 1.8e19 ? ~std::size_t(0) : std::size_t(budget);
         snow::VdbContents contents;
         {
             py::gil_scoped_release release;
-            contents = snow::readVdb(path);
+            contents = snow::readVdb(path, options);
         }
         py::dict grids;
         for (const auto& base : contents.grids) {
             if (auto grid = openvdb::gridPtrCast<FloatGrid>(base)) grids[base->getName().c_str()] = grid;
         }
         return py::make_tuple(grids, fromMetaMap(*contents.meta));
-    }, py::arg("path"));
+    }, py::arg("path"), py::arg("memory_budget") = double(std::size_t(8) << 30));
     m.def("read_vdb_metadata", [](const std::string& path) {
         openvdb::MetaMap::Ptr meta;
         {

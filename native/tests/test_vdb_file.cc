@@ -7,6 +7,9 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <vector>
 
 using namespace snow;
 
@@ -34,4 +37,90 @@ TEST(VdbFile, MissingDirectoryIsAFileError)
 {
     EXPECT_THROW(writeVdbAtomic("/nonexistent-dir/x.vdb", {}, openvdb::MetaMap()), FileError);
     EXPECT_THROW(readVdb("/nonexistent-dir/x.vdb"), FileError);
+}
+
+namespace {
+
+std::string readBytes(const std::string& path)
+{
+    std::ifstream in(path, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+void writeBytes(const std::string& path, const std::string& bytes)
+{
+    std::ofstream(path, std::ios::binary | std::ios::trunc).write(bytes.data(), std::streamsize(bytes.size()));
+}
+
+// What readVdb() throws for @a path, or "" when it reads.
+template<typename Error>
+std::string refusal(const std::string& path, const VdbReadOptions& options = VdbReadOptions())
+{
+    try {
+        readVdb(path, options);
+    } catch (const Error& e) {
+        return e.what();
+    }
+    return "";
+}
+
+} // namespace
+
+TEST(VdbFile, ACutFileIsRefusedNamingItAtEveryCut)
+{
+    initializeOpenVdb();
+    ScanOptions o;
+    o.voxelSize = 0.05;
+    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    const auto dir = std::filesystem::temp_directory_path();
+    const auto whole = (dir / "snow_whole.vdb").string(), cut = (dir / "snow_cut.vdb").string();
+    openvdb::MetaMap meta;
+    meta.insertMeta("frame", openvdb::Int64Metadata(3));
+    meta.insertMeta("scene_digest", openvdb::StringMetadata(std::string(64, 'a')));
+    writeVdbAtomic(whole, {grid}, meta);
+    const std::string bytes = readBytes(whole);
+    // Every 97th byte and the last: the header, the file metadata (where OpenVDB alone read garbage
+    // lengths and asked for gigabytes), the descriptor, the grid's metadata, topology and values.
+    std::vector<std::size_t> cuts;
+    for (std::size_t n = 0; n < bytes.size(); n += 97) cuts.push_back(n);
+    cuts.push_back(bytes.size() - 1);
+    for (const std::size_t n : cuts) {
+        writeBytes(cut, bytes.substr(0, n));
+        const std::string why = refusal<FileError>(cut);
+        ASSERT_NE(why.find("'" + cut + "' is truncated or not a Snow Buildup frame: " + std::to_string(n) +
+                           " bytes"), std::string::npos) << "cut at " << n << ": " << why;
+        EXPECT_THROW(readVdbMetadata(cut), FileError) << "cut at " << n;
+    }
+    EXPECT_GT(cuts.size(), 100u);
+    std::filesystem::remove(cut);
+    std::filesystem::remove(whole);
+}
+
+TEST(VdbFile, GridsClaimingMoreThanTheBudgetAreRefusedBeforeTheyAreRead)
+{
+    initializeOpenVdb();
+    ScanOptions o;
+    o.voxelSize = 0.05;
+    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    const auto path = (std::filesystem::temp_directory_path() / "snow_budget.vdb").string();
+    writeVdbAtomic(path, {grid}, openvdb::MetaMap());
+    VdbReadOptions tight;
+    tight.memoryBudgetBytes = grid->memUsage() / 2;  // the file_mem_bytes statistic OpenVDB wrote
+    const std::string why = refusal<ResourceLimit>(path, tight);
+    EXPECT_NE(why.find("'" + path + "' is not a Snow Buildup frame that fits in memory: its grids claim about"),
+              std::string::npos) << why;
+    EXPECT_NE(why.find("over the memory budget of"), std::string::npos) << why;
+    EXPECT_EQ(readVdb(path).grids.size(), 1u);  // the default 8 GiB budget reads it
+    std::filesystem::remove(path);
+}
+
+TEST(VdbFile, AFileThatIsNotAVdbSaysSo)
+{
+    initializeOpenVdb();
+    const auto path = (std::filesystem::temp_directory_path() / "snow_not_a_vdb.vdb").string();
+    writeBytes(path, std::string(4096, '\0'));  // a disk that kept the size but not the bytes
+    EXPECT_NE(refusal<FileError>(path).find("it is not a VDB file"), std::string::npos);
+    EXPECT_NE(refusal<FileError>((std::filesystem::temp_directory_path()).string()).find("not a regular file"),
+              std::string::npos);
+    std::filesystem::remove(path);
 }

@@ -2,12 +2,18 @@
 
 #include "snow/Error.h"
 
-#include <openvdb/io/File.h>
+#include <openvdb/io/Archive.h>
+#include <openvdb/io/GridDescriptor.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
 #include <mutex>
 #include <fcntl.h>
 #include <sstream>
@@ -74,7 +80,282 @@ void writeAll(int fd, const std::string& bytes, const std::string& path)
     if (::fsync(fd) != 0) throw FileError("cannot write '" + path + "' to disk: " + systemReason(errno));
 }
 
-// The bytes on disk are the bytes meant, and OpenVDB reads every grid back from them.
+// ---- Reading a file of unknown origin in bounded memory and time --------------------------------------
+//
+// OpenVDB's own reader (io::File) trusts every length, count and offset it reads: a file cut short inside
+// its metadata leaves a string length unread, and the garbage in its place asks for gigabytes (a frame cut
+// by a full disk took 8.5 GB and 62 s before it failed). So every part of the file's structure is first
+// walked here without allocating what it describes, checked to lie within the file (or within the grid that
+// holds it), and only then handed to OpenVDB, on a stream that throws at its end instead of reading on.
+
+/// Memory assumed per stored byte for a grid without OpenVDB's statistics metadata (file_mem_bytes):
+/// a leaf's values compress to a few bytes of disk, at most tens of times less than they take in memory.
+constexpr double kMemoryPerStoredByte = 64.0;
+/// The smallest MetaMap entry on disk: the lengths of its name, type and value.
+constexpr std::uint64_t kMinMetaEntryBytes = 12;
+/// The smallest grid descriptor on disk: three string lengths and three stream positions.
+constexpr std::uint64_t kMinDescriptorBytes = 3 * 4 + 3 * 8;
+/// Header bytes after the magic number and format version: library version, grid-offsets flag, UUID.
+constexpr std::uint64_t kHeaderTailBytes = 2 * 4 + 1 + 36;
+
+// A part of the file would end at byte @a claimed, past the end of the region that must hold it.
+struct ShortFile
+{
+    std::uint64_t claimed;
+};
+
+// A file that is a VDB but not one this project can read safely (wrong version, no grid offsets, grid
+// positions out of order), with the reason.
+struct Unreadable
+{
+    std::string reason;
+};
+
+// Steps over the bytes of a .vdb file's structure without allocating anything they describe, so that every
+// length and count OpenVDB will read is known to lie within @a end before OpenVDB allocates for it.
+class LayoutWalker
+{
+public:
+    LayoutWalker(std::istream& is, std::uint64_t end) : mIs(is), mEnd(end) {}
+
+    std::uint64_t position() const { return std::uint64_t(mIs.tellg()); }
+
+    void need(std::uint64_t bytes) const
+    {
+        const std::uint64_t at = position();
+        if (at > mEnd || bytes > mEnd - at) {
+            throw ShortFile{bytes > std::numeric_limits<std::uint64_t>::max() - at ?
+                            std::numeric_limits<std::uint64_t>::max() : at + bytes};
+        }
+    }
+
+    template<typename T>
+    T raw()
+    {
+        need(sizeof(T));
+        T value{};
+        mIs.read(reinterpret_cast<char*>(&value), sizeof(T));
+        return value;
+    }
+
+    void skip(std::uint64_t bytes)
+    {
+        need(bytes);
+        mIs.seekg(std::streamoff(bytes), std::ios_base::cur);
+    }
+
+    void skipString() { skip(raw<std::uint32_t>()); }
+
+    void skipMetaMap()
+    {
+        const std::uint32_t count = raw<std::uint32_t>();
+        need(std::uint64_t(count) * kMinMetaEntryBytes);
+        for (std::uint32_t i = 0; i < count; ++i) {
+            skipString();                     // name
+            skipString();                     // type
+            skip(raw<std::uint32_t>());       // value
+        }
+    }
+
+private:
+    std::istream& mIs;
+    std::uint64_t mEnd;
+};
+
+// Walk a part with @a walk (which throws ShortFile when it does not fit), then go back and let OpenVDB
+// @a read it.
+template<typename Walk, typename Read>
+void walkThenRead(std::istream& is, Walk&& walk, Read&& read)
+{
+    const std::streampos start = is.tellg();
+    walk();
+    is.seekg(start);
+    read();
+}
+
+// "1.23 GiB", as the scan conversion's budget messages say it (defined in ScanConvert.cc).
+std::string gib(double bytes);
+
+// The memory a grid will take once read, as its own statistics metadata (written by OpenVDB next to every
+// grid) says: file_mem_bytes, and at least 4 bytes for each of its file_voxel_count voxels. Without them,
+// kMemoryPerStoredByte per byte the grid stores. (file_bbox_min/max are not used: a level set's band fills
+// a tiny fraction of its bounding box, so the box's volume would refuse every large frame.)
+double claimedMemory(const openvdb::MetaMap& meta, const openvdb::io::GridDescriptor& gd)
+{
+    double bytes = -1.0;
+    if (auto mem = meta.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_MEM_BYTES)) {
+        bytes = std::max(bytes, double(mem->value()));
+    }
+    if (auto voxels = meta.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_VOXEL_COUNT)) {
+        bytes = std::max(bytes, 4.0 * double(voxels->value()));
+    }
+    if (bytes < 0.0) bytes = kMemoryPerStoredByte * double(gd.getEndPos() - gd.getGridPos());
+    return bytes;
+}
+
+/// Reads one .vdb file whose structure is checked, part by part, against the file's size before OpenVDB
+/// reads it (see LayoutWalker), and whose grids are read only once their claimed memory fits a budget.
+/// An Archive, so that it reaches OpenVDB's own header and grid readers for a stream of its own: one
+/// opened here, that throws at its end rather than reading on.
+class BoundedVdbReader : public openvdb::io::Archive
+{
+public:
+    /// Open @a path and read its header, file metadata and grid descriptors. Throws ShortFile, Unreadable,
+    /// FileError (cannot open) or what OpenVDB throws for a malformed part.
+    explicit BoundedVdbReader(const std::string& path) : mPath(path)
+    {
+        std::error_code ec;
+        if (!std::filesystem::is_regular_file(path, ec)) {
+            throw FileError("cannot read '" + path + "': " +
+                            (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
+        }
+        mStream.open(path, std::ios_base::in | std::ios_base::binary);
+        if (!mStream) throw FileError("cannot read '" + path + "': " + std::strerror(errno));
+        mStream.exceptions(std::ios_base::failbit | std::ios_base::badbit);
+        mStream.seekg(0, std::ios_base::end);
+        mSize = std::uint64_t(mStream.tellg());
+        mStream.seekg(0);
+        readFileHeader();
+        readDescriptors();
+    }
+
+    std::uint64_t size() const { return mSize; }
+    const openvdb::MetaMap::Ptr& metadata() const { return mMeta; }
+
+    /// Read every grid, refusing first (ResourceLimit) when the grids' statistics claim more than
+    /// @a memoryBudgetBytes in all.
+    openvdb::GridPtrVec readGrids(std::size_t memoryBudgetBytes)
+    {
+        double claimed = 0.0;
+        for (const Entry& e : mEntries) claimed += claimedGridMemory(e);
+        if (claimed > double(memoryBudgetBytes)) {
+            throw ResourceLimit("'" + mPath + "' is not a Snow Buildup frame that fits in memory: its grids "
+                                "claim about " + gib(claimed) + ", over the memory budget of " +
+                                gib(double(memoryBudgetBytes)) + "; move it away");
+        }
+        openvdb::GridPtrVec grids;
+        NamedGridMap named;
+        for (const Entry& e : mEntries) {
+            e.descriptor.seekToGrid(mStream);
+            Archive::readGrid(e.grid, e.descriptor, mStream);
+            grids.push_back(e.grid);
+            named[e.descriptor.uniqueName()] = e.grid;
+        }
+        for (const Entry& e : mEntries) connectInstance(e.descriptor, named);
+        return grids;
+    }
+
+private:
+    struct Entry
+    {
+        openvdb::io::GridDescriptor descriptor;
+        openvdb::GridBase::Ptr grid;
+    };
+
+    void readFileHeader()
+    {
+        LayoutWalker walk(mStream, mSize);
+        if (walk.raw<std::int64_t>() != openvdb::OPENVDB_MAGIC) throw Unreadable{"it is not a VDB file"};
+        const auto version = walk.raw<std::uint32_t>();
+        if (version < openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION ||
+            version > openvdb::OPENVDB_FILE_VERSION) {
+            throw Unreadable{"it is in VDB format " + std::to_string(version) + ", not 222 to " +
+                             std::to_string(openvdb::OPENVDB_FILE_VERSION)};
+        }
+        walk.skip(kHeaderTailBytes);
+        mStream.seekg(0);
+        Archive::readHeader(mStream);
+        if (!inputHasGridOffsets()) throw Unreadable{"it was written as a stream, without grid offsets"};
+        // Tag the stream with the file's format, as io::File::open does, so the grids read as written.
+        mStreamMeta = std::make_shared<openvdb::io::StreamMetadata>();
+        mStreamMeta->setSeekable(true);
+        openvdb::io::setStreamMetadataPtr(mStream, mStreamMeta, /*transfer=*/false);
+        setFormatVersion(mStream);
+        setLibraryVersion(mStream);
+        setDataCompression(mStream);
+        mMeta = std::make_shared<openvdb::MetaMap>();
+        walkThenRead(mStream, [&] { walk.skipMetaMap(); }, [&] { mMeta->readMeta(mStream); });
+    }
+
+    void readDescriptors()
+    {
+        LayoutWalker walk(mStream, mSize);
+        const auto count = walk.raw<std::int32_t>();
+        if (count < 0) throw Unreadable{"its grid count is negative"};
+        walk.need(std::uint64_t(count) * kMinDescriptorBytes);
+        for (std::int32_t i = 0; i < count; ++i) {
+            Entry e;
+            walkThenRead(mStream, [&] { walk.skipString(); walk.skipString(); walk.skipString(); walk.skip(24); },
+                         [&] { e.grid = e.descriptor.read(mStream); });
+            const auto at = std::int64_t(walk.position());
+            const auto& d = e.descriptor;
+            if (d.getGridPos() < at || d.getBlockPos() < d.getGridPos() || d.getEndPos() < d.getBlockPos()) {
+                throw Unreadable{"the positions of its grid '" + d.gridName() + "' are out of order"};
+            }
+            walk.need(std::uint64_t(d.getEndPos()) - std::uint64_t(at));  // ShortFile: claims past the end
+            d.seekToEnd(mStream);
+            mEntries.push_back(std::move(e));
+        }
+    }
+
+    double claimedGridMemory(const Entry& e)
+    {
+        const auto& d = e.descriptor;
+        d.seekToGrid(mStream);
+        // The grid's compression flags, metadata and transform type lie before its topology and values.
+        LayoutWalker walk(mStream, std::uint64_t(d.getBlockPos()));
+        openvdb::GridBase::Ptr probe = openvdb::GridBase::createGrid(d.gridType());
+        walkThenRead(mStream, [&] { walk.skip(4); walk.skipMetaMap(); walk.skipString(); }, [&] {
+            readGridCompression(mStream);
+            probe->readMeta(mStream);
+        });
+        return claimedMemory(*probe, d);
+    }
+
+    std::string mPath;
+    std::ifstream mStream;
+    std::uint64_t mSize = 0;
+    openvdb::io::StreamMetadata::Ptr mStreamMeta;
+    openvdb::MetaMap::Ptr mMeta;
+    std::vector<Entry> mEntries;
+};
+
+// Run @a read on a BoundedVdbReader of @a path, translating what a damaged or foreign file throws into a
+// FileError naming the file and what to do (a budget refusal stays a ResourceLimit).
+template<typename Read>
+auto readBounded(const std::string& path, Read&& read)
+{
+    std::uint64_t size = 0;
+    const std::string prefix = "'" + path + "' is truncated or not a Snow Buildup frame: ";
+    try {
+        BoundedVdbReader reader(path);
+        size = reader.size();
+        return read(reader);
+    } catch (const ShortFile& s) {
+        if (size == 0) {
+            std::error_code ec;
+            size = std::uint64_t(std::filesystem::file_size(path, ec));
+        }
+        throw FileError(prefix + std::to_string(size) + " bytes, its contents claim " +
+                        std::to_string(s.claimed) + "; move it away");
+    } catch (const Unreadable& u) {
+        throw FileError(prefix + u.reason + "; move it away");
+    } catch (const std::ios_base::failure&) {
+        throw FileError(prefix + "its grids do not read within their " + std::to_string(size) +
+                        " bytes; move it away");
+    } catch (const FileError&) {
+        throw;
+    } catch (const ResourceLimit&) {
+        throw;
+    } catch (const std::bad_alloc&) {
+        throw FileError(prefix + "reading it ran out of memory; move it away");
+    } catch (const std::exception& e) {
+        throw FileError("cannot read '" + path + "': " + e.what() + "; move it away");
+    }
+}
+
+// The bytes on disk are the bytes meant, and every grid reads back from them (with the same reader a later
+// resume uses).
 void verifyWritten(const std::string& path, std::size_t size, std::size_t gridCount)
 {
     struct stat st{};
@@ -82,11 +363,10 @@ void verifyWritten(const std::string& path, std::size_t size, std::size_t gridCo
         throw FileError("'" + path + "' did not reach the disk whole (" + std::to_string(st.st_size) + " of " +
                         std::to_string(size) + " bytes); free disk space and try again");
     }
-    openvdb::io::File file(path);
-    file.open(/*delayLoad=*/false);
-    const auto grids = file.getGrids();
-    file.close();
-    if (!grids || grids->size() != gridCount) {
+    const std::size_t read = readBounded(path, [](BoundedVdbReader& reader) {
+        return reader.readGrids(std::numeric_limits<std::size_t>::max()).size();
+    });
+    if (read != gridCount) {
         throw FileError("'" + path + "' does not read back with its " + std::to_string(gridCount) + " grids");
     }
 }
@@ -144,34 +424,21 @@ void writeVdbAtomic(const std::string& path, const openvdb::GridPtrVec& grids, c
     _internal::syncDirectory(dir);
 }
 
-VdbContents readVdb(const std::string& path)
+VdbContents readVdb(const std::string& path, const VdbReadOptions& options)
 {
     initializeOpenVdb();
-    VdbContents contents;
-    try {
-        openvdb::io::File file(path);
-        file.open();
-        contents.grids = *file.getGrids();
-        contents.meta = file.getMetadata();
-        file.close();
-    } catch (const std::exception& e) {
-        throw FileError("cannot read '" + path + "': " + e.what());
-    }
-    return contents;
+    return _internal::readBounded(path, [&](_internal::BoundedVdbReader& reader) {
+        VdbContents contents;
+        contents.grids = reader.readGrids(options.memoryBudgetBytes);
+        contents.meta = reader.metadata();
+        return contents;
+    });
 }
 
 openvdb::MetaMap::Ptr readVdbMetadata(const std::string& path)
 {
     initializeOpenVdb();
-    try {
-        openvdb::io::File file(path);
-        file.open();  // delayed loading: the grids stay on disk
-        openvdb::MetaMap::Ptr meta = file.getMetadata();
-        file.close();
-        return meta;
-    } catch (const std::exception& e) {
-        throw FileError("cannot read '" + path + "': " + e.what());
-    }
+    return _internal::readBounded(path, [](_internal::BoundedVdbReader& reader) { return reader.metadata(); });
 }
 
 } // namespace snow

@@ -3,6 +3,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <cstddef>
 #include <string>
 
 namespace snow {
@@ -29,12 +30,27 @@ struct VdbContents
     openvdb::MetaMap::Ptr meta;
 };
 
-/// Read all grids and the file metadata of @a path. Throws FileError when it is missing or unreadable.
-VdbContents readVdb(const std::string& path);
+/// Limits of readVdb(): what reading a file may cost, judged from the file's own description of its grids
+/// before any grid is read.
+struct VdbReadOptions
+{
+    /// Refuse files whose grids claim more memory than this in all (OpenVDB's file_mem_bytes statistics),
+    /// the same budget as ScanOptions::memoryBudgetBytes.
+    std::size_t memoryBudgetBytes = std::size_t(8) << 30;
+};
 
-/// Read only the file metadata of @a path (its header and grid descriptors, not the grids): cheap for
-/// any file, so a file of unknown origin can be identified before anything large is read. Throws
-/// FileError when it is missing or unreadable.
+/// Read all grids and the file metadata of @a path, in memory and time bounded by the file's size and
+/// @a options: every length, count and grid position in the file is checked to lie within the file before
+/// OpenVDB reads it, and the grids' claimed memory against the budget, so a file cut short (a full disk) or
+/// not written by this project is refused at once instead of read on. Throws FileError naming the file
+/// ("truncated or not a Snow Buildup frame: N bytes, its contents claim M") when it is missing, cut short or
+/// malformed; ResourceLimit when its grids claim more than the budget.
+VdbContents readVdb(const std::string& path, const VdbReadOptions& options = VdbReadOptions());
+
+/// Read only the file metadata of @a path (its header and grid descriptors, not the grids), with the same
+/// checks as readVdb() (a file whose grids lie past its end is refused): cheap for any file, so a file of
+/// unknown origin can be identified before anything large is read. Throws FileError when it is missing,
+/// cut short or malformed.
 openvdb::MetaMap::Ptr readVdbMetadata(const std::string& path);
 
 } // namespace snow

@@ -3,10 +3,13 @@ file; a wind solve stops within a second of a cancel; one Simulation refuses a s
 
 Each case failed before the fix it covers (see the closing note of the hardening issue)."""
 
+import collections
+import json
 import os
 import resource
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import threading
@@ -162,6 +165,28 @@ def test_a_killed_bakes_last_vdb_without_its_json_is_written_again(baked):
     proc = run_cli("run", SCENE, "--out", out, "--frames", "1-4")
     assert proc.returncode == 0, proc.stderr
     assert readable_frames(out) == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("planted", ["a FIFO", "a 2 GiB sparse file", "a link to /dev/zero", "notes"])
+def test_a_file_under_the_next_frames_json_name_is_looked_at_in_bounded_time_and_kept(baked, planted):
+    victim = baked / "snow_0004.json"
+    if planted == "a FIFO":
+        os.mkfifo(victim)  # opening it to read would wait for a writer forever
+    elif planted == "a 2 GiB sparse file":
+        with open(victim, "wb") as f:
+            f.truncate(2 << 30)
+    elif planted == "a link to /dev/zero":
+        os.symlink("/dev/zero", victim)
+    else:
+        victim.write_text("my notes on frame 4\n")
+    before = os.lstat(victim)
+    code, peak, _out, err = run_measured(sys.executable, "-m", "snowbuild", "run", SCENE, "--out", baked,
+                                         "--frames", "1-4", timeout=60)
+    assert code == 2 and "Traceback" not in err, err
+    assert "snow_0004.json is not a frame JSON this bake wrote, so it is left as it is" in err, err
+    after = os.lstat(victim)
+    assert (after.st_ino, after.st_mode, after.st_size) == (before.st_ino, before.st_mode, before.st_size)
+    assert peak < 1 << 30 and bake.cached_frames(baked) == 3 and not (baked / "snow_0004.vdb").exists()
 
 
 def test_the_next_bake_removes_a_killed_bakes_temporaries(baked):
@@ -453,3 +478,174 @@ def test_a_band_of_the_required_width_is_accepted_despite_float_rounding(radius)
 def test_a_huge_unsigned_index_is_reported_as_it_is():
     with pytest.raises(ValueError, match="has index 9223372036854775808, outside the vertex array"):
         snowbuild.Mesh("m", np.zeros((3, 3)), np.array([[0, 1, 2**63]], dtype=np.uint64))
+
+
+# ---- a VDB this bake did not just write: refused in bounded memory, never read on -------------------------
+
+STRAIGHT_LAST = 10  # frames 1..10 of the tiny scene: a run writes a frame every ~0.1 s
+
+
+@pytest.fixture(scope="module")
+def straight_bake(tmp_path_factory):
+    """Frames 0..STRAIGHT_LAST baked in one uninterrupted run."""
+    out = tmp_path_factory.mktemp("straight") / "cache"
+    proc = run_cli("run", SCENE, "--out", out, "--frames", f"1-{STRAIGHT_LAST}")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+GridParts = collections.namedtuple("GridParts", "name at grid block end end_field")
+
+
+def vdb_layout(data):
+    """Where the parts of a VDB file's bytes lie (format 222 on, as OpenVDB 10 writes it): (offset of the end
+    of the file metadata, [GridParts: name, offsets of its descriptor, grid, blocks, end, and of its
+    descriptor's end position field]), read here independently of OpenVDB."""
+    pos = 8 + 4 + 8 + 1 + 36  # magic, format, library version, grid-offsets flag, UUID
+
+    def take(fmt):
+        nonlocal pos
+        value = struct.unpack_from(fmt, data, pos)
+        pos += struct.calcsize(fmt)
+        return value[0]
+
+    def string():
+        nonlocal pos
+        n = take("<I")
+        pos += n
+        return data[pos - n:pos].decode("latin-1")
+
+    for _ in range(take("<I")):
+        string(), string()
+        size = take("<I")  # not "pos += take(...)": that adds to pos as it was before the take
+        pos += size
+    metadata_end, grids = pos, []
+    for _ in range(take("<i")):
+        at = pos
+        name, _type, _parent = string(), string(), string()
+        grid, block, end = take("<q"), take("<q"), take("<q")
+        grids.append(GridParts(name, at, grid, block, end, pos - 8))
+        pos = end
+    return metadata_end, grids
+
+
+def grid_bytes(path):
+    """{grid name: the bytes of its metadata, transform, topology and values}: equal exactly when the grids
+    are bit-identical (a file's own header, UUID and timings left out)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    return {g.name: data[g.grid:g.end] for g in vdb_layout(data)[1]}
+
+
+def cut_points(data):
+    """Where a full disk could have cut a frame: in the header, in the file metadata, in a grid descriptor,
+    in each grid's metadata, topology and values, and one byte short."""
+    metadata_end, grids = vdb_layout(data)
+    cuts = {0, 30, 200, metadata_end // 2, metadata_end + 10, len(data) - 1}
+    for g in grids:
+        cuts |= {g.at + 6, g.grid + 40, (g.grid + g.block) // 2, (g.block + g.end) // 2}
+    return sorted(cuts)
+
+
+BOUNDED_READS = r"""
+import json, os, sys, traceback
+import snowbuild
+source, work = sys.argv[1], sys.argv[2]
+data = open(source, "rb").read()
+outcomes = []
+def attempt(path, read):
+    try:
+        read(path)
+        return "read"
+    except (OSError, RuntimeError) as error:
+        return str(error)
+    except BaseException:
+        return "TRACEBACK " + traceback.format_exc()
+for cut in map(int, sys.argv[3].split(",")):
+    path = os.path.join(work, f"cut_{cut}.vdb")
+    with open(path, "wb") as f:
+        f.write(data[:cut])
+    outcomes.append([cut, attempt(path, snowbuild.read_vdb), attempt(path, snowbuild.read_vdb_metadata)])
+for name in sys.argv[4:]:
+    path = os.path.join(work, name)
+    outcomes.append([name, attempt(path, snowbuild.read_vdb), attempt(path, snowbuild.read_vdb_metadata)])
+print(json.dumps(outcomes))
+"""
+
+PEAK_RSS = ("import resource, subprocess, sys\n"
+            "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
+            "print(p.returncode, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+            "sys.stdout.write(p.stdout)\n"
+            "sys.stderr.write(p.stderr)\n")
+
+
+def run_measured(*command, timeout=300):
+    """Run ``command`` as the only child of a fresh interpreter: (exit code, its peak RSS in bytes, stdout,
+    stderr). RUSAGE_CHILDREN of this process would count every earlier test's children too."""
+    proc = subprocess.run([sys.executable, "-c", PEAK_RSS, *map(str, command)], capture_output=True, text=True,
+                          timeout=timeout, env=dict(os.environ))
+    head, _, out = proc.stdout.partition("\n")
+    code, peak_kib = map(int, head.split())
+    return code, peak_kib << 10, out, proc.stderr
+
+
+def test_a_truncated_or_lying_vdb_is_refused_at_once_naming_it(straight_bake, tmp_path):
+    source = straight_bake / "snow_0003.vdb"
+    data = source.read_bytes()
+    cuts = cut_points(data)
+    metadata_end, grids = vdb_layout(data)
+    # Whole files that lie: a grid descriptor claiming a terabyte of file, a grid claiming a terabyte of memory.
+    claims_bytes = bytearray(data)
+    struct.pack_into("<q", claims_bytes, grids[-1].end_field, 1 << 40)
+    (tmp_path / "claims_a_terabyte_of_file.vdb").write_bytes(bytes(claims_bytes))
+    claims_memory = bytearray(data)
+    key = data.index(b"file_mem_bytes")
+    struct.pack_into("<q", claims_memory, key + len("file_mem_bytes") + 4 + len("int64") + 4, 1 << 40)
+    (tmp_path / "claims_a_terabyte_of_memory.vdb").write_bytes(bytes(claims_memory))
+    lies = ["claims_a_terabyte_of_file.vdb", "claims_a_terabyte_of_memory.vdb"]
+
+    code, peak, out, err = run_measured(sys.executable, "-c", BOUNDED_READS, source, tmp_path,
+                                        ",".join(map(str, cuts)), *lies)
+    assert code == 0 and "Traceback" not in err, err[-2000:]
+    outcomes = json.loads(out)
+    print(f"{len(cuts)} cuts of a {len(data)}-byte frame (metadata ends at {metadata_end}, grids at "
+          f"{[g.grid for g in grids]}) and {len(lies)} lying files: peak RSS {peak / 2**20:.0f} MiB")
+    for what, full, meta in outcomes:
+        print(f"  {what}: {full[:160]}")
+        assert "TRACEBACK" not in full + meta, full + meta
+        assert full != "read" and meta != "read" or what == "claims_a_terabyte_of_memory.vdb", (what, full, meta)
+        named = f"cut_{what}.vdb" if isinstance(what, int) else what
+        assert named in full and "move it away" in full and len(full) < 400, full
+    by_name = {o[0]: o for o in outcomes}
+    assert f"{len(data) - 1} bytes, its contents claim {len(data)}" in by_name[len(data) - 1][1]
+    assert f"{len(data)} bytes, its contents claim {(1 << 40)}" in by_name[lies[0]][1]
+    assert "claim about 1024.00 GiB, over the memory budget of 8.00 GiB" in by_name[lies[1]][1]
+    assert by_name[lies[1]][2] == "read"  # its header and positions are whole: the metadata alone reads
+    assert peak < 1 << 30  # a cut inside the file metadata took 8.5 GB and 62 s before
+    assert source.read_bytes() == data
+
+
+@pytest.mark.parametrize("where", ["file metadata", "first grid's values", "last byte"])
+def test_a_truncated_vdb_under_the_next_frames_name_stops_the_bake_naming_it(straight_bake, tmp_path, where):
+    """A disk-full copy of frame 4 put where the next frame goes: the bake reads its metadata (to see whether
+    a killed bake left it) in bounded memory, refuses it with its name and leaves every file as it was. (A
+    killed bake never leaves a cut file under a frame's name: it renames only a whole, read-back file.)"""
+    out = tmp_path / "cache"
+    out.mkdir()
+    for n in range(4):
+        for ext in ("vdb", "json"):
+            shutil.copyfile(straight_bake / f"snow_{n:04d}.{ext}", out / f"snow_{n:04d}.{ext}")
+    data = (straight_bake / "snow_0004.vdb").read_bytes()
+    metadata_end, grids = vdb_layout(data)
+    cut = {"file metadata": metadata_end // 2, "first grid's values": (grids[0].block + grids[0].end) // 2,
+           "last byte": len(data) - 1}[where]
+    (out / "snow_0004.vdb").write_bytes(data[:cut])
+    before = {n: (out / n).read_bytes() for n in os.listdir(out)}
+    code, peak, _out, err = run_measured(sys.executable, "-m", "snowbuild", "run", SCENE, "--out", out,
+                                         "--frames", "1-5")
+    print(f"cut at {cut} of {len(data)} ({where}): exit {code}, peak RSS {peak / 2**20:.0f} MiB: {err.strip()}")
+    assert code == 2 and "Traceback" not in err, err
+    assert "snow_0004.vdb is not a frame this bake wrote" in err and "move it away" in err
+    assert f"(it is truncated or not a Snow Buildup frame: {cut} bytes, its contents claim" in err
+    assert peak < 1 << 30
+    assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before

@@ -64,6 +64,8 @@ __all__ = [
 FORMAT = "snowbuild-frame"
 FORMAT_VERSION = 2  # 2: "files" binds each frame's VDBs (size, sha256)
 _OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json|wind\.vdb)(\.tmp\d+)?$")
+# A frame's JSON is 1-3 kB; a file far larger under its name is not one and is never parsed.
+MAX_FRAME_JSON_BYTES = 1 << 20
 # Settings that say which frames to bake, not what a frame holds: not compared on resume.
 _NOT_COMPARED = ("frames",)
 
@@ -175,14 +177,24 @@ def _write_json_atomic(path: str, data: Mapping[str, Any]) -> None:
 
 
 def _read_frame_json(path: str) -> Optional[dict[str, Any]]:
+    """The frame JSON at ``path``, or None when it is not one (read in bounded memory: see
+    cache_files.read_small_file)."""
+    raw = cache_files.read_small_file(path, MAX_FRAME_JSON_BYTES)
+    if raw is None:
+        return None
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except (OSError, ValueError):
+        data = json.loads(raw.decode("utf-8"))
+    except ValueError:  # UnicodeDecodeError and JSONDecodeError both
         return None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         return None
     return data
+
+
+def _why_unreadable(path: str, error: BaseException) -> str:
+    """The engine's reason a file does not read, said of "it" (the caller's message names the file)."""
+    why = " ".join(str(error).replace(f"'{path}'", "it").split())
+    return why[:-len("; move it away")] if why.endswith("; move it away") else why
 
 
 def _compared(settings: Mapping[str, Any]) -> dict[str, Any]:
@@ -384,23 +396,30 @@ class Bake:
         """Frames k+1..last will be written: a file already under one of their names that this bake cannot
         show it wrote (no JSON binds it) is another's, and is never overwritten. The one exception is a
         killed bake's last frame, k+1, whose .vdb was renamed into place before its JSON: its own metadata
-        (read alone, not its grids) names that frame and this scene."""
+        (read alone, not its grids) names that frame and this scene. A JSON under one of their names is
+        written over only when it is a frame JSON of that frame (one whose VDB went missing)."""
         for n in range(k + 1, last + 1):
+            json_path = frame_path(self.directory, n, "json")
+            if os.path.lexists(json_path) and (_read_frame_json(json_path) or {}).get("frame") != n:
+                raise CacheMismatch(f"{json_path} is not a frame JSON this bake wrote, so it is left as it is; "
+                                    f"move it away or bake into another directory")
             for ext in ("vdb", "wind.vdb"):
                 path = frame_path(self.directory, n, ext)
                 if not os.path.lexists(path):
                     continue
+                unreadable = ""
                 if n == k + 1 and not os.path.islink(path) and os.path.isfile(path):
-                    try:
+                    try:  # bounded: a cut or foreign file is refused from its header and grid positions
                         meta = _core.read_vdb_metadata(path)
-                    except (OSError, RuntimeError, ValueError):
-                        meta = {}
+                    except (OSError, RuntimeError, ValueError) as error:
+                        meta, unreadable = {}, _why_unreadable(path, error)
                     ours = meta.get("frame") == n and (ext == "wind.vdb" or meta.get("scene_digest") == self.digest)
                     if ours:
                         continue
                 json_name = os.path.basename(frame_path(self.directory, n, "json"))
                 raise CacheMismatch(f"{path} is not a frame this bake wrote (there is no {json_name} for it), so "
-                                    f"it is left as it is; move it away or bake into another directory")
+                                    f"it is left as it is; move it away or bake into another directory"
+                                    f"{f' ({unreadable})' if unreadable else ''}")
 
     def _remove_stale_temporaries(self) -> None:
         """Temporaries of a killed bake (snow_NNNN.vdb.tmpPID): with the lock held, none is being written."""

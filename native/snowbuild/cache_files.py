@@ -9,6 +9,7 @@ import fcntl
 import hashlib
 import json
 import os
+import stat
 from typing import Any, Mapping, Optional
 
 LOCK_NAME = "snow_cache.lock"
@@ -163,6 +164,30 @@ def binding_differs(path: str, expected: Mapping[str, Any], digest: bool = True)
     if "sha256" in got and got["sha256"] != expected.get("sha256"):
         return "its contents differ from what the bake wrote"
     return ""
+
+
+def read_small_file(path: str, limit: int) -> Optional[bytes]:
+    """The bytes of ``path`` when it is a regular file of at most ``limit`` bytes, else None: a link is not
+    followed, a FIFO or device is not waited on or read, and a huge file is not read at all. For files of
+    unknown origin under a frame's name, which must cost no more to look at than the bake's own."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > limit:
+            return None
+        chunks, left = [], limit + 1
+        while left > 0 and (chunk := os.read(fd, min(left, _CHUNK))):
+            chunks.append(chunk)
+            left -= len(chunk)
+        data = b"".join(chunks)
+        return data if len(data) <= limit else None  # grew while being read
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
 
 
 def unlink_quietly(path: str) -> None:

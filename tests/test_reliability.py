@@ -649,3 +649,22 @@ def test_a_truncated_vdb_under_the_next_frames_name_stops_the_bake_naming_it(str
     assert f"(it is truncated or not a Snow Buildup frame: {cut} bytes, its contents claim" in err
     assert peak < 1 << 30
     assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
+
+
+# ---- wind: a resume from any frame -------------------------------------------------------------------------
+
+# A coarse wind (16 cells) keeps its frames as quick as still air's while every frame writes a wind.vdb too.
+WIND = ("--wind-speed", "1.5", "--wind-resolution", "16")
+
+
+def test_a_wind_bake_stopped_after_frame_0_resumes_to_the_same_grids(tmp_path):
+    """Frame 0 is written before the first wind solve, so it has no wind.vdb: a resume from it once refused
+    ("snow_0000.wind.vdb is missing"), so a wind bake canceled or killed in frame 1 could never go on."""
+    out, straight = tmp_path / "cache", tmp_path / "straight"
+    assert run_cli("run", SCENE, "--out", out, "--frames", "0", *WIND).returncode == 0
+    resumed = run_cli("run", SCENE, "--out", out, "--frames", "1-2", *WIND)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming after frame 0" in resumed.stdout
+    assert run_cli("run", SCENE, "--out", straight, "--frames", "1-2", *WIND).returncode == 0
+    for name in ("snow_0001.vdb", "snow_0001.wind.vdb", "snow_0002.vdb", "snow_0002.wind.vdb"):
+        assert grid_bytes(out / name) == grid_bytes(straight / name), name

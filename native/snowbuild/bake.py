@@ -506,8 +506,12 @@ class Bake:
                                         f"{', '.join(missing)}; free this cache and bake again")
                 carry = float(frames[k].get("emission_carry", 0.0))
                 wind_path = frame_path(self.directory, k, "wind.vdb")
-                wind = list(_core.read_vdb(wind_path)[0].values()) if os.path.exists(wind_path) else []
-                if settings.wind_speed > 0 and not wind:
+                # Frame 0 is written before the first wind solve, so it has no wind state: a resume from it
+                # solves the wind from scratch in frame 1, as the uninterrupted bake did.
+                needs_wind = settings.wind_speed > 0 and k > 0
+                wind = list(_core.read_vdb(wind_path)[0].values()) if needs_wind and os.path.exists(wind_path) \
+                    else []
+                if needs_wind and not wind:
                     raise CacheMismatch(f"{wind_path} is missing, so the wind cannot resume exactly; free this "
                                         f"cache and bake again")
                 sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind)

@@ -6,6 +6,8 @@ Each case failed before the fix it covers (see the closing note of the hardening
 import collections
 import json
 import os
+import random
+import re
 import resource
 import shutil
 import signal
@@ -522,7 +524,8 @@ def vdb_layout(data):
     metadata_end, grids = pos, []
     for _ in range(take("<i")):
         at = pos
-        name, _type, _parent = string(), string(), string()
+        name = string()
+        string(), string()  # type, instance parent
         grid, block, end = take("<q"), take("<q"), take("<q")
         grids.append(GridParts(name, at, grid, block, end, pos - 8))
         pos = end
@@ -668,3 +671,105 @@ def test_a_wind_bake_stopped_after_frame_0_resumes_to_the_same_grids(tmp_path):
     assert run_cli("run", SCENE, "--out", straight, "--frames", "1-2", *WIND).returncode == 0
     for name in ("snow_0001.vdb", "snow_0001.wind.vdb", "snow_0002.vdb", "snow_0002.wind.vdb"):
         assert grid_bytes(out / name) == grid_bytes(straight / name), name
+
+
+# ---- SIGKILL at any moment of a bake: only whole frames, and a resume gives the same grids --------------
+
+KILL_CHAINS, KILLS_PER_CHAIN = 4, 5
+FRAME_NAME = re.compile(r"^snow_(\d{4})\.(json|vdb)$")
+
+
+def kill_while_writing(proc, out, mode, rng):
+    """SIGKILL ``proc``: after a delay, or the moment the temporary of one of its VDBs or JSONs appears
+    (after skipping a few, so that the kills spread over the frames)."""
+    started = time.monotonic()
+    if mode == "delay":
+        time.sleep(rng.uniform(0.05, 1.2))
+    else:
+        suffix, skip, seen = (".vdb.tmp" if mode == "vdb" else ".json.tmp"), rng.randint(0, 3), set()
+        while proc.poll() is None and time.monotonic() - started < 20:
+            try:
+                new = {n for n in os.listdir(out) if suffix in n} - seen
+            except FileNotFoundError:  # the bake has not made its directory yet
+                continue
+            if new and not skip:
+                break
+            skip -= bool(new)
+            seen |= new
+            time.sleep(0.0002)  # a temporary lives for a write, an fsync and a read-back: milliseconds
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+
+def check_whole_frames(out):
+    """What a killed bake must leave: every frame with a JSON has the VDB its JSON binds (size and SHA-256),
+    which reads back with its grids; the JSONs are frames 0..k; nothing but frame files, their temporaries
+    and the lock. Returns (k, temporaries left, frames with a VDB and no JSON)."""
+    names = os.listdir(out) if os.path.isdir(out) else []
+    jsons = sorted(int(m.group(1)) for m in map(FRAME_NAME.match, names) if m and m.group(2) == "json")
+    assert jsons == list(range(len(jsons))), jsons
+    for n in jsons:
+        with open(out / f"snow_{n:04d}.json") as f:
+            frame = json.load(f)
+        assert frame["frame"] == n and "vdb" in frame["files"] and set(frame["files"]) <= {"vdb", "wind.vdb"}
+        for kind, binding in frame["files"].items():
+            assert cache_files.binding_differs(str(out / f"snow_{n:04d}.{kind}"), binding) == "", (n, kind)
+        grids, meta = snowbuild.read_vdb(str(out / f"snow_{n:04d}.vdb"))
+        assert set(grids) == {"surface", "solid", "snow"} and meta["frame"] == n
+    assert all(bake._OWN_FILE.match(n) or n == cache_files.LOCK_NAME for n in names), names
+    vdb_only = sorted(int(m.group(1)) for m in map(FRAME_NAME.match, names)
+                      if m and m.group(2) == "vdb" and int(m.group(1)) not in jsons)
+    assert vdb_only in ([], [len(jsons)]), vdb_only  # only the frame being written when it was killed
+    return len(jsons) - 1, [n for n in names if ".tmp" in n], vdb_only
+
+
+def untimed(statistics):
+    return {k: v for k, v in statistics.items() if not k.startswith("time_")}
+
+
+def test_a_bake_killed_at_any_moment_leaves_whole_frames_and_resumes_to_the_same_grids(straight_bake, tmp_path):
+    wind_bake = tmp_path / "straight_wind"
+    proc = run_cli("run", SCENE, "--out", wind_bake, "--frames", f"1-{STRAIGHT_LAST}", *WIND)
+    assert proc.returncode == 0, proc.stderr
+    rng = random.Random(20261215)
+    counts, reached = collections.Counter(), []
+    for chain in range(KILL_CHAINS):
+        out, extra, straight_dir = tmp_path / f"cache{chain}", WIND if chain % 2 else (), \
+            wind_bake if chain % 2 else straight_bake
+        command = [sys.executable, "-m", "snowbuild", "run", SCENE, "--out", str(out), "--frames",
+                   f"1-{STRAIGHT_LAST}", *extra]
+        for _ in range(KILLS_PER_CHAIN):
+            mode = rng.choice(["delay", "vdb", "vdb", "json"])  # ".vdb.tmp" is a wind.vdb's too
+            proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            kill_while_writing(proc, out, mode, rng)
+            stdout, stderr = proc.communicate()
+            assert "Traceback" not in stderr, stderr
+            counts["runs"] += 1
+            counts["resumed"] += "resuming after frame" in stdout
+            if proc.returncode == 0:
+                counts["finished before the kill"] += 1
+                continue
+            assert proc.returncode == -signal.SIGKILL, stderr
+            k, temporaries, vdb_only = check_whole_frames(out)
+            counts["kills"] += 1
+            counts["mid-write (a temporary left)"] += bool(temporaries)
+            counts["  in a frame VDB"] += any(re.search(r"\d\.vdb\.tmp", n) for n in temporaries)
+            counts["  in a wind.vdb"] += any(".wind.vdb.tmp" in n for n in temporaries)
+            counts["  in a JSON"] += any(".json.tmp" in n for n in temporaries)
+            counts["between a VDB and its JSON"] += bool(vdb_only)
+            counts["before frame 0 was whole"] += k < 0
+            reached.append(k)
+        final = subprocess.run(command, capture_output=True, text=True, timeout=120)
+        assert final.returncode == 0, final.stderr
+        counts["resumed"] += "resuming after frame" in final.stdout
+        assert sorted(os.listdir(out)) == sorted(os.listdir(straight_dir)), "temporaries or the lock left"
+        for n in range(STRAIGHT_LAST + 1):
+            resumed, straight = (d / f"snow_{n:04d}" for d in (out, straight_dir))
+            assert grid_bytes(f"{resumed}.vdb") == grid_bytes(f"{straight}.vdb"), f"frame {n} differs"
+            if extra and n:
+                assert grid_bytes(f"{resumed}.wind.vdb") == grid_bytes(f"{straight}.wind.vdb"), f"wind {n} differs"
+            with open(f"{resumed}.json") as a, open(f"{straight}.json") as b:
+                assert untimed(json.load(a)["statistics"]) == untimed(json.load(b)["statistics"]), n
+    print(dict(counts), "last whole frame at each kill:", reached)
+    assert counts["kills"] >= 15 and counts["mid-write (a temporary left)"] >= 5
+    assert counts["resumed"] >= 6

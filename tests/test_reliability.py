@@ -688,6 +688,7 @@ def kill_while_writing(proc, out, mode, rng):
     else:
         suffix, skip, seen = (".vdb.tmp" if mode == "vdb" else ".json.tmp"), rng.randint(0, 3), set()
         while proc.poll() is None and time.monotonic() - started < 20:
+            time.sleep(0.0002)  # a temporary lives for a write, an fsync and a read-back: milliseconds
             try:
                 new = {n for n in os.listdir(out) if suffix in n} - seen
             except FileNotFoundError:  # the bake has not made its directory yet
@@ -696,7 +697,6 @@ def kill_while_writing(proc, out, mode, rng):
                 break
             skip -= bool(new)
             seen |= new
-            time.sleep(0.0002)  # a temporary lives for a write, an fsync and a read-back: milliseconds
     proc.send_signal(signal.SIGKILL)
     proc.wait()
 

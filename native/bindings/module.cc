@@ -343,6 +343,11 @@ PYBIND11_MODULE(_core, m)
         .def_property_readonly("triangle_count", [](const snow::Mesh& s) { return s.triangles.size(); })
         .def_property_readonly("quad_count", [](const snow::Mesh& s) { return s.quads.size(); })
         .def_property_readonly("area", &snow::surfaceArea)
+        .def("bounds", [](const snow::Mesh& s) {
+            const openvdb::BBoxd box = snow::worldBounds(s);
+            return py::make_tuple(py::make_tuple(box.min().x(), box.min().y(), box.min().z()),
+                                  py::make_tuple(box.max().x(), box.max().y(), box.max().z()));
+        }, "World-space (min, max) corners of the mesh's vertices.")
         .def("topology", [](const snow::Mesh& s) {
             const auto t = snow::analyzeTopology(s);
             py::dict d;

@@ -10,6 +10,9 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+#include <vector>
+
 using namespace snow;
 
 namespace {
@@ -137,6 +140,39 @@ TEST(ScanConvert, CancelStops)
     Interrupter interrupter;
     interrupter.cancel();
     EXPECT_THROW(scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, options(0.05), &interrupter), Cancelled);
+}
+
+// Records every percentage the conversion reports, as the add-on's progress bar reads them.
+class RecordingInterrupter : public Interrupter
+{
+public:
+    bool wasInterrupted(int percent = -1) override
+    {
+        if (percent >= 0) reported.push_back(percent);
+        return Interrupter::wasInterrupted(percent);
+    }
+    std::vector<int> reported;
+};
+
+TEST(ScanConvert, ProgressOfSeveralMeshesOnlyGrows)
+{
+    initializeOpenVdb();
+    // A closed box, an open sheet (solidified) and an open box (a shell: two OpenVDB tools, each
+    // reporting 0..100 again): the overall percentage must still only grow, and end at 100.
+    auto o = options(0.05);
+    o.openMeshes = OpenMeshPolicy::CloseShell;
+    RecordingInterrupter interrupter;
+    scanConvert({test::box({0, 0, 0}, {1, 1, 1}), test::box({2, 0, 0}, {3, 1, 1}, true),
+                 test::box({0, 2, 0}, {2, 4, 1})}, o, &interrupter);
+    ASSERT_GE(interrupter.reported.size(), 10u);
+    for (std::size_t i = 1; i < interrupter.reported.size(); ++i) {
+        EXPECT_GE(interrupter.reported[i], interrupter.reported[i - 1]) << "report " << i;
+    }
+    EXPECT_EQ(interrupter.reported.back(), 100);
+    EXPECT_EQ(interrupter.percent(), 100);
+    // Each mesh moves it: more than a handful of distinct values between 0 and 100.
+    std::set<int> distinct(interrupter.reported.begin(), interrupter.reported.end());
+    EXPECT_GE(distinct.size(), 8u);
 }
 
 TEST(DualLevelSet, SnowLayerStartsEmpty)

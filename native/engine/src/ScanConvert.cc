@@ -21,6 +21,31 @@ namespace _internal {
 constexpr double kBytesPerBandVoxel = 24.0;
 constexpr double kLeafPaddingVoxels = 8.0;
 
+// Forwards OpenVDB's per-call progress (0..100 for each meshToVolume or levelSetRebuild) into one span
+// [lo, hi] of the whole conversion's percentage, so that what the caller reads only ever grows while the
+// meshes are converted one after another; canceling is the parent's.
+class SpanInterrupter : public openvdb::util::NullInterrupter
+{
+public:
+    SpanInterrupter(Interrupter& parent, double lo, double hi) : mParent(parent), mLo(lo), mHi(hi) {}
+
+    bool wasInterrupted(int percent = -1) override
+    {
+        if (percent < 0) return mParent.wasInterrupted();
+        const double within = std::clamp(percent, 0, 100) / 100.0;
+        // Never below what was already reported: a mesh's second tool starts again at 0.
+        const int overall = std::max(mParent.percent(), int(mLo + (mHi - mLo) * within));
+        return mParent.wasInterrupted(overall);
+    }
+    /// The same span split in two: the first / second half, for a conversion made of two tools.
+    SpanInterrupter firstHalf() const { return SpanInterrupter(mParent, mLo, 0.5 * (mLo + mHi)); }
+    SpanInterrupter secondHalf() const { return SpanInterrupter(mParent, 0.5 * (mLo + mHi), mHi); }
+
+private:
+    Interrupter& mParent;
+    double mLo, mHi;
+};
+
 std::string gib(double bytes)
 {
     char text[32];
@@ -65,7 +90,7 @@ void checkExtent(const Mesh& mesh, double voxelSize)
 }
 
 openvdb::FloatGrid::Ptr closedMeshToLevelSet(const Mesh& mesh, const openvdb::math::Transform& xform,
-                                             const ScanOptions& o, Interrupter& interrupter)
+                                             const ScanOptions& o, SpanInterrupter& interrupter)
 {
     return openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
         interrupter, xform, mesh.points, mesh.triangles, mesh.quads, float(o.halfWidthVoxels));
@@ -74,24 +99,25 @@ openvdb::FloatGrid::Ptr closedMeshToLevelSet(const Mesh& mesh, const openvdb::ma
 // An open surface has no inside, so the signed conversion guesses signs wrongly. The unsigned distance
 // rebuilt at a small positive iso value is a closed shell of thickness 2 * offset around it.
 openvdb::FloatGrid::Ptr openMeshToShell(const Mesh& mesh, const openvdb::math::Transform& xform,
-                                        const ScanOptions& o, Interrupter& interrupter)
+                                        const ScanOptions& o, SpanInterrupter& interrupter, Interrupter& cancel)
 {
     const float band = float(o.halfWidthVoxels + o.shellOffsetVoxels + 1.0);
+    SpanInterrupter field = interrupter.firstHalf(), rebuild = interrupter.secondHalf();
     auto unsignedField = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(
-        interrupter, xform, mesh.points, mesh.triangles, mesh.quads, band);
-    throwIfCanceled(&interrupter);
+        field, xform, mesh.points, mesh.triangles, mesh.quads, band);
+    throwIfCanceled(&cancel);
     const float iso = float(o.shellOffsetVoxels * o.voxelSize);
     return openvdb::tools::levelSetRebuild(*unsignedField, iso, float(o.halfWidthVoxels),
-                                           float(o.halfWidthVoxels), &xform, &interrupter);
+                                           float(o.halfWidthVoxels), &xform, &rebuild);
 }
 
 openvdb::FloatGrid::Ptr convertOne(const Mesh& mesh, const openvdb::math::Transform& xform,
-                                   const ScanOptions& o, Interrupter& interrupter)
+                                   const ScanOptions& o, SpanInterrupter& progress, Interrupter& interrupter)
 {
     const MeshTopology topology = analyzeTopology(mesh);
     openvdb::FloatGrid::Ptr grid;
     if (topology.closed()) {
-        grid = closedMeshToLevelSet(mesh, xform, o, interrupter);
+        grid = closedMeshToLevelSet(mesh, xform, o, progress);
     } else if (o.openMeshes == OpenMeshPolicy::Refuse) {
         throw InvalidInput("mesh '" + mesh.name + "' is not closed (" +
             std::to_string(topology.boundaryEdges) + " boundary and " +
@@ -99,9 +125,9 @@ openvdb::FloatGrid::Ptr convertOne(const Mesh& mesh, const openvdb::math::Transf
             "open meshes be given thickness");
     } else if (const auto solid = o.openMeshes == OpenMeshPolicy::Solidify ?
                    solidify(mesh, o.solidifyVoxels * o.voxelSize) : std::nullopt) {
-        grid = closedMeshToLevelSet(*solid, xform, o, interrupter);
+        grid = closedMeshToLevelSet(*solid, xform, o, progress);
     } else {
-        grid = openMeshToShell(mesh, xform, o, interrupter);
+        grid = openMeshToShell(mesh, xform, o, progress, interrupter);
     }
     throwIfCanceled(&interrupter);
     // No voxel inside: the mesh is degenerate or too thin to be seen at this voxel size.
@@ -114,17 +140,24 @@ openvdb::FloatGrid::Ptr convertOne(const Mesh& mesh, const openvdb::math::Transf
 
 } // namespace _internal
 
+namespace _internal {
+
+double estimateMeshBytes(const Mesh& mesh, const ScanOptions& options)
+{
+    const double bandVoxels = 2.0 * options.halfWidthVoxels + kLeafPaddingVoxels;
+    const double faceVoxels = surfaceArea(mesh) / (options.voxelSize * options.voxelSize);
+    // Area times band thickness is the band of a large surface; a band wider than the object also
+    // fills a ball of its half width around it (Steiner's formula), which the area term misses.
+    const double ballVoxels = 4.0 / 3.0 * M_PI * std::pow(options.halfWidthVoxels, 3.0);
+    return (faceVoxels * bandVoxels + ballVoxels) * kBytesPerBandVoxel;
+}
+
+} // namespace _internal
+
 std::size_t estimateScanBytes(const std::vector<Mesh>& meshes, const ScanOptions& options)
 {
     double bytes = 0.0;
-    const double bandVoxels = 2.0 * options.halfWidthVoxels + _internal::kLeafPaddingVoxels;
-    for (const Mesh& mesh : meshes) {
-        const double faceVoxels = surfaceArea(mesh) / (options.voxelSize * options.voxelSize);
-        // Area times band thickness is the band of a large surface; a band wider than the object also
-        // fills a ball of its half width around it (Steiner's formula), which the area term misses.
-        const double ballVoxels = 4.0 / 3.0 * M_PI * std::pow(options.halfWidthVoxels, 3.0);
-        bytes += (faceVoxels * bandVoxels + ballVoxels) * _internal::kBytesPerBandVoxel;
-    }
+    for (const Mesh& mesh : meshes) bytes += _internal::estimateMeshBytes(mesh, options);
     return bytes > double(std::numeric_limits<std::size_t>::max()) ?
         std::numeric_limits<std::size_t>::max() : std::size_t(bytes);
 }
@@ -148,16 +181,28 @@ openvdb::FloatGrid::Ptr scanConvert(const std::vector<Mesh>& meshes, const ScanO
     Interrupter local;
     Interrupter& interrupt = interrupter ? *interrupter : local;
     const auto xform = openvdb::math::Transform::createLinearTransform(options.voxelSize);
+    // Each mesh gets a share of the percentage as large as its share of the band (its estimated bytes),
+    // so the progress moves about evenly in time; the unions take the last few percent.
+    std::vector<double> share(meshes.size());
+    double total = 0.0;
+    for (std::size_t i = 0; i < meshes.size(); ++i) total += share[i] = _internal::estimateMeshBytes(meshes[i], options);
+    const double span = meshes.size() > 1 ? 95.0 : 100.0;
+    double done = 0.0;
     openvdb::FloatGrid::Ptr result;
     for (std::size_t i = 0; i < meshes.size(); ++i) {
-        throwIfCanceled(&interrupt, int(100 * i / meshes.size()));
-        auto grid = _internal::convertOne(meshes[i], *xform, options, interrupt);
+        const double lo = span * done / total, hi = span * (done += share[i]) / total;
+        throwIfCanceled(&interrupt, int(lo));
+        _internal::SpanInterrupter progress(interrupt, lo, hi);
+        auto grid = _internal::convertOne(meshes[i], *xform, options, progress, interrupt);
         if (!result) {
             result = grid;
         } else {
+            // The union of large grids takes a while and cannot be interrupted: not started once canceled.
+            throwIfCanceled(&interrupt);
             openvdb::tools::csgUnion(*result, *grid);
         }
     }
+    throwIfCanceled(&interrupt, 100);
     result->setName("solid");
     result->setGridClass(openvdb::GRID_LEVEL_SET);
     return result;

@@ -44,6 +44,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 from . import _core
 from . import cache_files
 from .cache_files import CacheBusy
+from .estimate import BakeEstimate, estimate_bake
 from .scene import MAX_FRAMES, Scene, buildup_settings, geometry_differences, validate_settings
 
 __all__ = [
@@ -76,7 +77,8 @@ class CacheMismatch(ValueError):
 class Progress:
     """One report from a bake.
 
-    kind: "scan" (scan conversion starts; frame 0), "resume" (continuing from cached frame `frame`),
+    kind: "estimate" (what the bake will cost, before the scan conversion; see snowbuild.estimate),
+    "scan" (scan conversion starts; frame 0), "resume" (continuing from cached frame `frame`),
     "frame" (frame `frame` is on disk; `stats` and `seconds` are its statistics and run time),
     "up_to_date" (nothing to do), "canceled" (frame `frame` was canceled) or "done".
     """
@@ -91,7 +93,7 @@ class Progress:
     def line(self) -> Optional[str]:
         """One line for a console or log about this report (the command line and Blender print the same),
         or None for a report not worth a line."""
-        if self.kind in ("scan", "resume", "up_to_date", "done"):
+        if self.kind in ("estimate", "scan", "resume", "up_to_date", "done"):
             return self.message
         if self.kind != "frame":
             return None
@@ -335,12 +337,18 @@ class Bake:
     progress: called with a Progress for each step (from the thread running run()).
     interrupter: a snowbuild.Interrupter; cancel() it from any thread to stop.
     threads: limit the engine's threads (0 = all cores; None = leave as is).
+    estimate: a snowbuild.estimate.BakeEstimate made beforehand, or True to make one (a quick probe,
+        cancelled by the interrupter too) before a bake that starts with the scan conversion; either is
+        reported as an "estimate" Progress before the scan and kept as ``self.estimate``.
     """
 
     def __init__(self, meshes: Sequence[Any], settings: Mapping[str, Any], directory: str | os.PathLike, *,
                  digest: Optional[str] = None, progress: Optional[Callable[[Progress], None]] = None,
-                 interrupter: Optional[Any] = None, threads: Optional[int] = None) -> None:
+                 interrupter: Optional[Any] = None, threads: Optional[int] = None,
+                 estimate: Any = None) -> None:
         self.meshes = list(meshes)
+        self.estimate = estimate if isinstance(estimate, BakeEstimate) else None
+        self._make_estimate = estimate is True
         self.settings = validate_settings(settings, "settings")
         self.directory = os.fspath(directory)
         self.digest = digest if digest is not None else self._mesh_digest(self.meshes)
@@ -408,6 +416,20 @@ class Bake:
             m = _OWN_FILE.match(name)
             if m and m.group(3):
                 cache_files.unlink_quietly(os.path.join(self.directory, name))
+
+    def _report_estimate(self, last: int) -> None:
+        """Before the scan conversion: the estimate given, or made now when asked for (a refused probe is
+        no reason to refuse the bake: the bake's own checks say why, with their own messages)."""
+        if self.estimate is None and self._make_estimate:
+            try:
+                self.estimate = estimate_bake(self.meshes, self.settings, interrupter=self.interrupter)
+            except (ValueError, RuntimeError) as error:
+                if isinstance(error, _core.Cancelled):
+                    raise
+                self._emit("estimate", 0, last, message=f"no estimate: {error}")
+                return
+        if self.estimate is not None:
+            self._emit("estimate", 0, last, message=self.estimate.summary())
 
     def _write_frame(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> None:
         t0 = time.perf_counter()
@@ -495,6 +517,7 @@ class Bake:
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
             else:
                 frame = 0
+                self._report_estimate(last)
                 estimate = _core.estimate_scan_bytes(self.meshes, self.settings["voxel_size"], self.half_width)
                 self._emit("scan", 0, last, message=f"scan-converting {len(self.meshes)} objects at voxel "
                                                     f"size {self.settings['voxel_size']:g} m (up to about "

@@ -93,8 +93,9 @@ def _run(args: argparse.Namespace) -> int:
     # inherits it ignored: `kill -INT` then did nothing and the bake ran to the end.
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    # estimate=True: what the bake will cost (a quick probe) is printed before the scan conversion.
     job = _bake.Bake.from_scene(sc, args.out, interrupter=interrupter, threads=args.threads,
-                                progress=lambda p: _print_progress(p))
+                                progress=lambda p: _print_progress(p), estimate=True)
     outcome: dict[str, Any] = {}
     finished = threading.Event()
 

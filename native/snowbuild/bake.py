@@ -37,6 +37,7 @@ import json
 import math
 import os
 import re
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
@@ -62,6 +63,7 @@ __all__ = [
     "parse_frames",
 ]
 
+SCAN_POLL = 0.02  # seconds between two looks at the interrupter while the scan conversion runs
 FORMAT = "snowbuild-frame"
 FORMAT_VERSION = 2  # 2: "files" binds each frame's VDBs (size, sha256)
 _OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json|wind\.vdb)(\.tmp\d+)?$")
@@ -417,6 +419,36 @@ class Bake:
             if m and m.group(3):
                 cache_files.unlink_quietly(os.path.join(self.directory, name))
 
+    def _scan_convert(self) -> Any:
+        """The scene's solid, by a scan conversion that a cancel stops within SCAN_POLL seconds.
+
+        OpenVDB's mesh-to-volume looks at the interrupter only between its steps, and some steps of a
+        large scene cannot be interrupted (merging the voxelized triangles, classifying the band's signs:
+        up to 1.1 s for the issue's 100 m plane, measured). So the conversion runs in a thread of its own
+        and the bake waits for it while watching the interrupter: once canceled, the bake ends at once and
+        the conversion, which writes nothing, is left to stop at its next check, dropping its grid. The
+        thread is not a daemon: an interpreter that exits meanwhile waits the moment it takes."""
+        args = (self.meshes, self.settings["voxel_size"], self.half_width)
+        if self.interrupter is None:
+            return _core.scan_convert(*args)
+        outcome: dict[str, Any] = {}
+        done = threading.Event()
+
+        def convert() -> None:
+            try:
+                outcome["solid"] = _core.scan_convert(*args, interrupter=self.interrupter)
+            except BaseException as error:  # noqa: BLE001  (handed to the bake's thread)
+                outcome["error"] = error
+            finally:
+                done.set()
+        threading.Thread(target=convert, name="snowbuild-scan").start()
+        while not done.wait(SCAN_POLL):
+            if self.interrupter.canceled:
+                raise _core.Cancelled("canceled during the scan conversion")
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["solid"]
+
     def _report_estimate(self, last: int) -> None:
         """Before the scan conversion: the estimate given, or made now when asked for (a refused probe is
         no reason to refuse the bake: the bake's own checks say why, with their own messages)."""
@@ -523,8 +555,9 @@ class Bake:
                                                     f"size {self.settings['voxel_size']:g} m (up to about "
                                                     f"{estimate / 2**20:.0f} MiB)")
                 t0 = time.perf_counter()
-                solid = _core.scan_convert(self.meshes, self.settings["voxel_size"], self.half_width,
-                                           interrupter=self.interrupter)
+                solid = self._scan_convert()
+                if self.interrupter is not None and self.interrupter.canceled:  # before frame 0's long write
+                    raise _core.Cancelled("canceled after the scan conversion")
                 solid.name = "solid"
                 sim = _core.Simulation(solid, settings)
                 scan_s = time.perf_counter() - t0

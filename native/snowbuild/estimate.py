@@ -34,7 +34,7 @@ __all__ = ["BakeEstimate", "DEFAULT_BUDGET", "estimate_bake", "probe_scale"]
 
 PROBE_VOXELS = 250_000  # voxels of the probe's level set: about 0.1 s of scan conversion here
 COARSE_PROBE = 8.0  # the second probe's voxel size, in probe voxels: 1/64 of its voxels
-PROBE_PACKAGES = 256  # packages of the probe frame: two batches of the default size
+PROBE_PACKAGES = 128  # packages of the probe frame: one batch of the default size
 # Grids alive at once during a frame: phi_S, phi_D, the frame's working copy of phi_D, and the snow
 # layer (phi_D - phi_S) made to write the frame; the re-initialization masks are small beside them.
 FRAME_GRIDS = 4
@@ -102,6 +102,13 @@ class BakeEstimate:
         if self.note:
             out.append(self.note)
         return out
+
+    def short(self) -> str:
+        """A few words for a panel: '37.0 million voxels · 1.2 GiB · about 60 s a frame'."""
+        parts = [f"{count(self.voxels)} voxels", size(self.memory_bytes)]
+        if self.frame_seconds is not None:
+            parts.append(f"about {duration(self.frame_seconds)} a frame")
+        return " · ".join(parts)
 
     def summary(self) -> str:
         """The estimate on one line (the command lines print this before the scan conversion)."""
@@ -182,7 +189,9 @@ def probe_scale(meshes: Sequence[Any], settings: Mapping[str, Any], half_width: 
 
 
 def _probe_settings(settings: Mapping[str, Any], s: float, patch_area: float) -> dict[str, Any]:
-    """The bake's settings with every length scaled by s, and a snowfall that emits about PROBE_PACKAGES."""
+    """The bake's settings with every length scaled by s, and a snowfall that emits about PROBE_PACKAGES,
+    but never a deeper layer in voxels than the bake's (s times its snowfall): packages piling up on one
+    another cost more than packages landing on the ground."""
     probe = dict(settings)
     probe["voxel_size"] = settings["voxel_size"] * s
     probe["radius"] = settings["radius"] * s
@@ -190,7 +199,7 @@ def _probe_settings(settings: Mapping[str, Any], s: float, patch_area: float) ->
     probe["max_steps"] = max(10, int(math.ceil(settings.get("max_steps", 5000) / s)))
     if settings.get("snowfall", 0.0) > 0.0 and patch_area > 0.0:
         package = 4.0 / 3.0 * math.pi * probe["radius"] ** 3
-        probe["snowfall"] = min(100.0, PROBE_PACKAGES * package / patch_area)
+        probe["snowfall"] = min(100.0, s * settings["snowfall"], PROBE_PACKAGES * package / patch_area)
     return probe
 
 
@@ -230,7 +239,7 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
     _warm_up(half_width, interrupter)
     solid, scan_s, s = _probe_scan(meshes, dx, half_width, s, interrupter)
     probe_settings = _probe_settings(settings, s, patch_area)
-    frame = _probe_frame(solid, probe_settings, interrupter)
+    frame = _probe_frame(solid, probe_settings, interrupter, runs=2 if s > 1.0 else 1)
 
     probe_voxels_found = solid.active_voxel_count
     voxels = probe_voxels_found * s * s
@@ -311,9 +320,11 @@ def _along_line(fine: tuple[float, float], coarse: Optional[tuple[float, float]]
     return fine[1] + per_voxel * (voxels - fine[0])
 
 
-def _probe_frame(solid: Any, settings: Mapping[str, Any], interrupter: Optional[Any]) -> Mapping[str, Any]:
-    """The statistics of the quicker of two probe frames (the second snows on the first): on a shared
-    machine one short run can take twice as long as the next."""
+def _probe_frame(solid: Any, settings: Mapping[str, Any], interrupter: Optional[Any],
+                 runs: int) -> Mapping[str, Any]:
+    """The statistics of the quickest of ``runs`` probe frames (each snows on the one before): on a shared
+    machine one short run can take twice as long as the next. (A probe at the bake's own voxel size runs
+    one: it is as long as the bake's frame.)"""
     sim = _core.Simulation(solid, buildup_settings(settings))
-    frames = [sim.run_frame(interrupter) for _ in range(2)]
+    frames = [sim.run_frame(interrupter) for _ in range(runs)]
     return min(frames, key=lambda f: f["time_total"] / max(f["emitted"], 1))

@@ -24,19 +24,24 @@ def current():
     return _current if _current is not None and not _current.finished.is_set() else None
 
 
+def _seconds(seconds):
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
 class BakeJob:
     """Bake frames 1..settings['frames'] of ``meshes`` into ``directory``.
 
     Errors are not raised from run(): they end the job, and outcome() says what happened.
     """
 
-    def __init__(self, meshes, settings, directory, digest, threads=None):
+    def __init__(self, meshes, settings, directory, digest, threads=None, estimate=None):
         snowbuild = native.load()
         self.interrupter = snowbuild.Interrupter()
         self.directory = directory
+        # estimate: a BakeEstimate made before (the operator's), True to make one first (the command line).
         self._bake = native.submodule("bake").Bake(
             meshes, settings, directory, digest=digest, progress=self._progress,
-            interrupter=self.interrupter, threads=threads)
+            interrupter=self.interrupter, threads=threads, estimate=estimate)
         self.total = int(self._bake.settings["frames"])
         self.object_count = len(meshes)
         self.last_done = -1  # the last frame on disk, as far as this job knows
@@ -50,6 +55,7 @@ class BakeJob:
         self._lock = threading.Lock()
         self._thread = None
         self._began = False  # the driver reported its first step (so an error belongs to a frame)
+        self._scan_started = None  # when the scan conversion began (perf_counter), while it runs
         self._on_progress = None
 
     # ---- running ----------------------------------------------------------------------------------
@@ -97,6 +103,8 @@ class BakeJob:
     def _progress(self, progress):
         with self._lock:
             self._began = True
+            if progress.kind == "scan":
+                self._scan_started = time.perf_counter()
             if progress.kind in ("frame", "resume", "up_to_date"):
                 self.last_done = max(self.last_done, progress.frame)
             if progress.kind == "frame" and progress.frame >= 1:
@@ -128,14 +136,43 @@ class BakeJob:
         end = self.ended if self.ended is not None else time.perf_counter()
         return end - self.started if self.started is not None else 0.0
 
+    @property
+    def estimate(self):
+        """The bake's snowbuild.estimate.BakeEstimate, once it has one (None for a Resume)."""
+        return self._bake.estimate
+
+    def scan_percent(self):
+        """How far the scan conversion is, 0..100 (None when it is not running): the engine's percentage, or
+        where that stands still, the estimate's clock (elapsed / estimated time), up to 90%. OpenVDB reports
+        nothing while it voxelizes the triangles, which is a third of the time of a large plane's scan: the
+        bar would stand still for many seconds, then jump."""
+        with self._lock:
+            started = self._scan_started if self.last_done < 0 else None
+        if started is None:
+            return None
+        engine = self.interrupter.percent
+        estimate = self.estimate
+        if estimate is None or not estimate.scan_seconds:
+            return engine
+        clock = min(90.0, 100.0 * (time.perf_counter() - started) / estimate.scan_seconds)
+        return max(engine, int(clock))
+
     def status(self, hint="Esc to cancel"):
-        """'frame 12/48 · 3.1 s/frame · Esc to cancel' for the frame being baked now."""
+        """'frame 12/48 · 3.1 s/frame · Esc to cancel' for the frame being baked now; during the scan
+        conversion 'scan-converting 2 objects · 37% · 12 s of about 40 s · Esc to cancel'."""
         with self._lock:
             running = self.last_done + 1
+            scan_started = self._scan_started
         if self.cancel_requested and not self.finished.is_set():
             parts = [f"canceling frame {running}/{self.total}"]
         elif running == 0:
             parts = [f"scan-converting {self.object_count} object{'s' if self.object_count != 1 else ''}"]
+            if scan_started is not None:
+                parts.append(f"{self.scan_percent() or 0}%")
+                seconds = time.perf_counter() - scan_started
+                scan_estimate = self.estimate.scan_seconds if self.estimate is not None else None
+                parts.append(f"{seconds:.0f} s" + (f" of about {_seconds(scan_estimate)}"
+                                                   if scan_estimate is not None else ""))
         else:
             parts = [f"frame {min(running, self.total)}/{self.total}"]
         per_frame = self.seconds_per_frame()
@@ -146,8 +183,16 @@ class BakeJob:
         return " · ".join(parts)
 
     def fraction(self):
-        """How far the bake is, 0..1, counting frame 0 (the scan) as one frame."""
-        return min(1.0, (self.last_done + 1) / (self.total + 1))
+        """How far the bake is, 0..1: the scan conversion (by the engine's percentage) takes its share of the
+        estimated time (one frame's share without an estimate), the frames the rest."""
+        estimate = self.estimate
+        share = 1.0 / (self.total + 1)
+        if estimate is not None and estimate.total_seconds:
+            share = estimate.scan_seconds / estimate.total_seconds
+        if self.last_done < 0:
+            percent = self.scan_percent()
+            return share * (percent or 0) / 100.0
+        return min(1.0, share + (1.0 - share) * self.last_done / max(self.total, 1))
 
     def outcome(self):
         """(level, text) once finished: level is 'INFO', 'WARNING' (canceled) or 'ERROR'."""

@@ -8,10 +8,12 @@ shows at scene frame Start - 1 + n, so with Start = 1 (the default) file number 
 import os
 import stat
 import tempfile
+from typing import Any, NamedTuple
 
 import bpy
 
-from . import bake_job, cache, geometry_watch, mesh_export, native, properties, scene_import, settings_table
+from . import (bake_job, cache, geometry_watch, mesh_export, native, preferences, properties, scene_import,
+               settings_table)
 from .settings_table import GRID_OF_OUTPUT
 
 
@@ -173,8 +175,22 @@ def bake_objects(context, resume):
     return [item.object for item in p.objects]
 
 
-def prepare(context, resume=False):
-    """A BakeJob for the scene (not started) and the warnings about skipped objects.
+class Plan(NamedTuple):
+    """A bake checked and ready to start (plan()), nothing of the scene changed yet."""
+
+    settings: dict
+    directory: str
+    exported: Any  # mesh_export's result: meshes, digest, objects, warnings
+    cached: Any  # snowbuild.bake.CacheState of the directory for this bake
+
+    @property
+    def starts_with_scan(self):
+        """A bake from scratch (not a Resume): it scan-converts the objects first."""
+        return self.cached.empty
+
+
+def plan(context, resume=False):
+    """Check a bake of the scene (the selection, or the cache's objects on Resume) without changing anything.
 
     Raises ValueError (nothing to bake, bad settings, a cache of another bake), OSError (the cache
     directory cannot be written) or native.NativeModuleError, each with a message for the user.
@@ -193,11 +209,77 @@ def prepare(context, resume=False):
     if info.mismatch:
         raise ValueError(f"the cache {info.mismatch}; Free it "
                          f"or choose another Cache directory")
-    job = bake_job.BakeJob(exported.meshes, settings, directory, exported.digest)
+    return Plan(settings, directory, exported, info)
+
+
+def estimate(scene, planned):
+    """snowbuild.estimate.BakeEstimate of a planned bake from scratch (a quick probe, about half a second),
+    remembered for the panel; None for a Resume (its frames' times are known) or when the probe itself
+    failed (the bake then says why, with its own message)."""
+    if not planned.starts_with_scan:
+        return None
+    try:
+        result = native.submodule("estimate").estimate_bake(planned.exported.meshes, planned.settings)
+    except (ValueError, RuntimeError) as error:
+        print(f"Snow: no estimate for scene '{scene.name}': {error}")
+        return None
+    _estimates[scene.name] = (_compared_settings(planned.settings), result)
+    return result
+
+
+_estimates = {}  # scene name -> (settings without 'frames', BakeEstimate): the last estimate made
+
+
+def _compared_settings(settings):
+    return {k: v for k, v in settings.items() if k != "frames"}
+
+
+def last_estimate(scene):
+    """The last estimate made for the scene while its settings are still the ones it was made for, or None."""
+    entry = _estimates.get(scene.name)
+    if entry is None:
+        return None
+    try:
+        same = entry[0] == _compared_settings(bake_settings(scene))
+    except (ValueError, RuntimeError):
+        return None
+    return entry[1] if same else None
+
+
+def confirmation_reasons(context, estimated):
+    """Why the bake should be confirmed before it starts (empty: start at once): the estimate's figures
+    over the preferences' limits."""
+    if estimated is None:
+        return []
+    return estimated.large_reasons(*preferences.confirm_limits(context))
+
+
+def confirmation_lines(estimated, reasons):
+    """The confirmation dialog's text, line by line."""
+    return ([f"This bake looks large: {', '.join(reasons)}."] + estimated.lines() +
+            ["OK bakes; Esc or moving away cancels. A larger Voxel Size or Package Radius makes it smaller."])
+
+
+def start(context, planned, estimated=None):
+    """The BakeJob of a planned bake (not started): from here the scene remembers the bake (its cache folder,
+    its objects)."""
+    scene = context.scene
+    if bake_job.current() is not None:
+        raise ValueError("a snow bake is already running; wait for it or press Esc")
+    exported = planned.exported
+    job = bake_job.BakeJob(exported.meshes, planned.settings, planned.directory, exported.digest,
+                           estimate=estimated)
     pin_cache_directory(scene)
     _remember_objects(scene, exported.objects)
     geometry_watch.remember(scene, exported.digest)
-    return job, exported.warnings
+    return job
+
+
+def prepare(context, resume=False, estimated=None):
+    """A BakeJob for the scene (not started) and the warnings about skipped objects: plan() then start().
+    ``estimated``: a BakeEstimate to report before the scan, or True to make one in the bake itself."""
+    planned = plan(context, resume)
+    return start(context, planned, estimated), planned.exported.warnings
 
 
 def _remember_objects(scene, objects):

@@ -148,7 +148,8 @@ def _bake(args):
     _say(f"Snow: {'resuming' if resume else 'baking'} scene frames {baking.props(scene).frame_start}-"
          f"{baking.props(scene).frame_end} into {baking.cache_directory(scene)} ({cache.frame_range_text(info)})")
     try:
-        job, warnings = baking.prepare(context, resume)
+        # The estimate (a quick probe) is printed before the scan conversion; the command line never asks.
+        job, warnings = baking.prepare(context, resume, estimated=True)
     except (ValueError, RuntimeError, OSError) as error:
         _error(f"Snow: {error}")
         return 1

@@ -2,6 +2,7 @@
 Convert Selected to Level Sets. Thin: the work is in baking.py and bake_job.py."""
 
 import os
+import time
 
 import bpy
 from bpy.props import BoolProperty, FloatProperty, StringProperty
@@ -11,6 +12,7 @@ from . import bake_job, baking, convert, scene_import
 # RuntimeError covers native.NativeModuleError and snowbuild.Cancelled too.
 USER_ERRORS = (ValueError, RuntimeError, OSError)
 TIMER_SECONDS = 0.1
+STATUS_SECONDS = 0.5
 
 
 def _error_text(error):
@@ -56,19 +58,37 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     def poll(cls, _context):
         return _no_bake_running(cls)
 
-    def _prepare(self, context):
-        """The bake job for the selection (or the cache, on Resume); None, reported, when there is none."""
+    def _plan(self, context):
+        """The checked bake of the selection (or the cache, on Resume); None, reported, when there is none."""
         try:
-            job, warnings = baking.prepare(context, self.resume)
+            planned = baking.plan(context, self.resume)
         except USER_ERRORS as error:
             self.report({"ERROR"}, _error_text(error))
             return None
-        self._report_warnings(warnings)
-        return job
+        self._report_warnings(planned.exported.warnings)
+        return planned
+
+    def _start(self, context, planned, estimated=None):
+        """The bake job of a plan (not started yet); None, reported, when it cannot start."""
+        try:
+            return baking.start(context, planned, estimated)
+        except USER_ERRORS as error:
+            self.report({"ERROR"}, _error_text(error))
+            return None
+
+    def _prepare(self, context):
+        planned = self._plan(context)
+        return self._start(context, planned) if planned is not None else None
 
     # ---- blocking: --background, scripts, the command line -----------------------------------------
 
     def execute(self, context):
+        if getattr(self, "_confirming", None) is not None:
+            # OK in the confirmation dialog of invoke(): the modal bake of the plan it showed. (Blender calls
+            # execute() for a dialog's OK; a modal operator started there is what it allows for this.)
+            planned, estimated = self._confirming
+            self._confirming = None
+            return self._run_modal(context, planned, estimated)
         wm = context.window_manager
 
         def progress(p):
@@ -90,7 +110,28 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     # ---- modal: the UI stays responsive while a worker thread bakes --------------------------------
 
     def invoke(self, context, _event):
-        job = self._prepare(context)
+        planned = self._plan(context)
+        if planned is None:
+            return {"CANCELLED"}
+        # Before any heavy work, what it will cost (a probe of about half a second); a bake estimated to
+        # take long or much memory is shown and asked for, as Blender asks before anything it cannot undo.
+        estimated = baking.estimate(context.scene, planned)
+        self._reasons = baking.confirmation_reasons(context, estimated)
+        if self._reasons:
+            self._confirming = (planned, estimated)
+            self._lines = baking.confirmation_lines(estimated, self._reasons)
+            print("Snow: " + " ".join(self._lines), flush=True)
+            return context.window_manager.invoke_props_dialog(self, width=520)
+        return self._run_modal(context, planned, estimated)
+
+    def draw(self, _context):
+        """The confirmation dialog: the estimate and why it asks."""
+        column = self.layout.column(align=True)
+        for i, line in enumerate(getattr(self, "_lines", ())):
+            column.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
+
+    def _run_modal(self, context, planned, estimated):
+        job = self._start(context, planned, estimated)
         if job is None:
             return {"CANCELLED"}
         # The scene by name: a reference kept across events would dangle if the scene were deleted meanwhile.
@@ -127,15 +168,25 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
 
     def cancel(self, context):
         # Blender ends the operator (window closed, another file opened): stop the worker, keep the frames.
+        # Or the confirmation dialog was dismissed: there is no bake to stop, and nothing was changed.
+        if getattr(self, "_job", None) is None:
+            self._confirming = None
+            return
         self._job.cancel()
         self._job.wait(10.0)
         self._end_modal(context)
 
-    def _update_status(self, context):
+    def _update_status(self, context, force=False):
         status = "Snow: " + self._job.status()
         if status == self._status:
             return  # redraw only for news: a redraw costs far more than a timer tick
-        self._status = status
+        # The scan conversion's percentage and seconds change at every tick: shown at most every
+        # STATUS_SECONDS (in Xvfb a redraw takes 0.2-0.5 s, and redrawing each tick starved the main loop).
+        now = time.perf_counter()
+        ticking = self._job.scan_percent() is not None and not self._job.cancel_requested
+        if ticking and not force and now - getattr(self, "_status_time", 0.0) < STATUS_SECONDS:
+            return
+        self._status, self._status_time = status, now
         context.window_manager.progress_update(self._job.fraction())
         if context.workspace is not None:
             context.workspace.status_text_set(status)

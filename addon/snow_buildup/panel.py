@@ -73,6 +73,9 @@ def _draw_bake_buttons(layout, scene):
     row.scale_y = 1.4
     if info.empty:
         row.operator("snow_buildup.accumulate", text="Accumulate Snow", icon="FREEZE")
+        estimated = baking.last_estimate(scene)
+        if estimated is not None:  # the last Accumulate Snow's, while the settings are still the same
+            layout.label(text=estimated.short(), icon="INFO")
     elif info.resumable:
         row.operator("snow_buildup.accumulate", text="Resume", icon="PLAY").resume = True
         row.operator("snow_buildup.free", text="Free", icon="TRASH")

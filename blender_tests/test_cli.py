@@ -47,6 +47,9 @@ def test_headless_bake_and_save():
         print(f"     {line}")
     check(run.returncode == 0, f"exit {run.returncode}\n{run.stdout}\n{run.stderr}")
     check(any(line.startswith("Snow: frame 3/3") for line in _lines(run)), "no progress line for frame 3")
+    # The estimate comes before the scan conversion, and nothing asks (this is not a terminal).
+    starts = [line.split()[1] for line in _lines(run) if line.startswith(("Snow: estimate:", "Snow: scan-converting"))]
+    check(starts == ["estimate:", "scan-converting"], f"no estimate before the scan: {_lines(run)[:4]}")
     check(native.submodule("bake").cached_frames(CACHE) == 3, f"cache {sorted(os.listdir(CACHE))}")
     bpy.ops.wm.open_mainfile(filepath=BLEND)
     p = bpy.context.scene.snow_buildup

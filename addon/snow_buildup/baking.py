@@ -248,8 +248,9 @@ def last_estimate(scene):
 
 def confirmation_reasons(context, estimated):
     """Why the bake should be confirmed before it starts (empty: start at once): the estimate's figures
-    over the preferences' limits."""
-    if estimated is None:
+    over the preferences' limits. Not for a scene over the memory budget: the bake refuses it at once, with
+    the engine's message, and asking first would only delay that."""
+    if estimated is None or estimated.over_budget:
         return []
     return estimated.large_reasons(*preferences.confirm_limits(context))
 

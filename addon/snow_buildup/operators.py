@@ -84,8 +84,8 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
 
     def execute(self, context):
         if getattr(self, "_confirming", None) is not None:
-            # OK in the confirmation dialog of invoke(): the modal bake of the plan it showed. (Blender calls
-            # execute() for a dialog's OK; a modal operator started there is what it allows for this.)
+            # OK in invoke()'s confirmation dialog: the modal bake of the plan it showed. A dialog's OK calls
+            # execute(), and Blender keeps an operator whose execute() returns RUNNING_MODAL running.
             planned, estimated = self._confirming
             self._confirming = None
             return self._run_modal(context, planned, estimated)

@@ -7,17 +7,20 @@ No bpy, no printing. The add-on asks before starting a bake this finds large; bo
 with packages ``s`` times the radius, so the narrow band is as many voxels wide, a deposit raises as many
 voxels and a re-initialization covers as many as in the bake. What changes is known: the band of a
 surface holds 1/s² as many voxels, a package falls and slides in 1/s as many steps (each step is a few
-voxels long), and a frame emits 1/s³ as many packages (the probe's snowfall is set so that a few hundred
-fall). One probe frame then gives the time per package of tracing, of deposits and of re-initialization:
+voxels long), and a frame emits 1/s³ as many packages (the probe's snowfall is set so that one batch,
+PROBE_PACKAGES, falls). A probe frame then gives the time per package of tracing, of deposits and of
+re-initialization:
 
     voxels = V_probe * s²
-    scan   = t_scan(probe) * voxels / V_probe
+    scan   = on the line through (V_probe, t_probe) and a scan COARSE_PROBE times coarser (the fixed part)
     frame  = N * (s * trace + deposit + reinit) / N_probe + (the rest of the probe frame) * voxels / V_probe
              + the wind solve (its grid does not depend on the voxel size)
+    memory = FRAME_GRIDS level sets, their size on the same kind of line
 
 with ``s`` chosen so that the probe holds about PROBE_VOXELS voxels (s = 1, the bake's own scan, for a
-small scene). Measured against real bakes (README, "Before a bake"): voxels within 10-25%, times within a
-factor of about 2 — enough to tell a bake of seconds from one of an hour, which is what it is for.
+small scene). Measured against real runs (README, "Before a bake"): voxels within 5%, times within a
+factor of 2 on a loaded machine — enough to tell a bake of seconds from one of an hour, which is what it
+is for.
 """
 
 from __future__ import annotations
@@ -208,7 +211,7 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
                   probe: bool = True) -> BakeEstimate:
     """Estimate a bake of ``meshes`` (snowbuild.Mesh, world space) with ``settings`` (a scene settings dict).
 
-    Runs the probe (a scan conversion and one frame, about half a second) unless ``probe`` is False or
+    Runs the probe (two scan conversions and one or two frames, about 0.3 s) unless ``probe`` is False or
     the scan conversion would be refused for memory; ``interrupter`` cancels it (snowbuild.Cancelled).
     Raises ValueError for bad settings or meshes, as the bake would.
     """
@@ -250,17 +253,7 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
         grid_bytes = _along_line((probe_voxels_found, solid.memory_bytes), coarse and (coarse[0], coarse[2]), voxels)
     else:  # the bake's own scan conversion
         scan_seconds, grid_bytes = scan_s, solid.memory_bytes
-    packages = None
-    frame_s = frame["time_total"]
-    if frame["emitted"] > 0:
-        packages = int(round(frame["emitted"] * settings["snowfall"] / probe_settings["snowfall"] * s ** 3))
-        per_package = (s * frame["time_trace"] + frame["time_deposit"] + frame["time_reinit"]) / frame["emitted"]
-        rest = max(0.0, frame["time_total"] - frame["time_trace"] - frame["time_deposit"] - frame["time_reinit"]
-                   - frame.get("time_wind", 0.0))
-        frame_s = packages * per_package + rest * voxel_ratio + frame.get("time_wind", 0.0)
-    elif settings.get("snowfall", 0.0) <= 0.0:
-        packages = 0
-        frame_s = (frame["time_total"] - frame.get("time_wind", 0.0)) * voxel_ratio + frame.get("time_wind", 0.0)
+    packages, frame_s = _frame_estimate(frame, settings, probe_settings, s, voxel_ratio)
     memory = int(FRAME_GRIDS * grid_bytes)
     note = ""
     if packages is not None and packages > MAX_PACKAGES_PER_FRAME:
@@ -269,6 +262,23 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
     return BakeEstimate(voxels=int(voxels), memory_bytes=memory, packages=packages, scan_seconds=scan_seconds,
                         frame_seconds=frame_s, probe_voxel_size=dx * s, probe_seconds=time.perf_counter() - started,
                         note=note, **common)
+
+
+def _frame_estimate(frame: Mapping[str, Any], settings: Mapping[str, Any], probe_settings: Mapping[str, Any],
+                    s: float, voxel_ratio: float) -> tuple[Optional[int], float]:
+    """(packages a frame, seconds a frame) of the bake from the probe frame's statistics: the per-package
+    work scaled to the bake's packages (tracing takes s times the steps), the rest (copying and measuring
+    phi_D) by the voxel ratio, the wind solve as it is."""
+    wind = frame.get("time_wind", 0.0)
+    per_package = frame["time_trace"] + frame["time_deposit"] + frame["time_reinit"]
+    rest = max(0.0, frame["time_total"] - per_package - wind) * voxel_ratio
+    if frame["emitted"] > 0:
+        packages = int(round(frame["emitted"] * settings["snowfall"] / probe_settings["snowfall"] * s ** 3))
+        work = (s * frame["time_trace"] + frame["time_deposit"] + frame["time_reinit"]) / frame["emitted"]
+        return packages, packages * work + rest + wind
+    if settings.get("snowfall", 0.0) <= 0.0:
+        return 0, rest + wind
+    return None, frame["time_total"]  # no package fell on the probe: nothing to scale from
 
 
 def _warm_up(half_width: float, interrupter: Optional[Any]) -> None:

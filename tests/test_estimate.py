@@ -123,7 +123,7 @@ def test_the_command_line_prints_the_estimate_first(tmp_path):
     assert lines[1].startswith("scan-converting"), lines
 
 
-def test_scan_progress_only_grows_and_cancel_stops_it():
+def test_scan_progress_only_grows():
     # Five objects, so the engine's percentage has several meshes to move through.
     meshes = plane_and_box(12.0, 2.0) + [snowbuild.Mesh(f"box{i}", *box_arrays(i)) for i in range(3)]
     interrupter = snowbuild.Interrupter()
@@ -150,9 +150,32 @@ def box_arrays(i):
 
 
 def test_a_thin_object_keeps_the_probe_fine_enough_to_see_it():
-    # A 12 cm cube on a 20 m plane: the plane alone would size the probe at voxels the cube vanishes in.
-    meshes = plane_and_box(20.0, 0.12)
+    # A 20 cm cube on an 8 m plane: the plane alone would size the probe at 16 cm voxels, under which the
+    # cube is barely one voxel; the probe stays at 4 cm, five voxels across it.
+    meshes = plane_and_box(8.0, 0.2)
     settings = sc.validate_settings({"voxel_size": 0.02, "radius": 0.02, "snowfall": 0.001, "frames": 1})
+    assert estimate.probe_scale(meshes[:1], settings, 3.0, probe_voxels=20_000) == 8.0
     est = estimate.estimate_bake(meshes, settings, probe_voxels=20_000)
-    assert est.probe_voxel_size <= 0.12 / estimate.MIN_VOXELS_ACROSS + 1e-12
+    assert est.probe_voxel_size == pytest.approx(0.04)
     assert np.isfinite(est.frame_seconds) and est.voxels > 0
+
+
+def test_a_cancel_ends_the_bake_during_its_scan_conversion(tmp_path):
+    # A scan conversion of a second or more; canceled a moment in, the bake returns at once (within 0.5 s,
+    # the scan thread being left to stop at OpenVDB's next check) and writes nothing.
+    meshes = plane_and_box(40.0, 6.0)
+    interrupter = snowbuild.Interrupter()
+    reports = []
+
+    def cancel_soon(progress):
+        reports.append(progress.kind)
+        if progress.kind == "scan":
+            threading.Timer(0.3, interrupter.cancel).start()
+    job = bake.Bake(meshes, {"voxel_size": 0.05, "radius": 0.05, "frames": 1}, tmp_path, progress=cancel_soon,
+                    interrupter=interrupter)
+    t0 = time.perf_counter()
+    result = job.run(1, 1)
+    assert result.canceled and result.canceled_at == 0 and result.written == []
+    assert time.perf_counter() - t0 < 0.3 + 0.5
+    assert reports == ["scan", "canceled"]
+    assert bake.cached_frames(tmp_path) == -1 and not [n for n in os.listdir(tmp_path) if n.startswith("snow_0")]

@@ -183,8 +183,8 @@ class BakeJob:
         return " · ".join(parts)
 
     def fraction(self):
-        """How far the bake is, 0..1: the scan conversion (by the engine's percentage) takes its share of the
-        estimated time (one frame's share without an estimate), the frames the rest."""
+        """How far the bake is, 0..1: the scan conversion (by scan_percent()) takes its share of the estimated
+        time (one frame's share without an estimate), the frames the rest."""
         estimate = self.estimate
         share = 1.0 / (self.total + 1)
         if estimate is not None and estimate.total_seconds:

@@ -213,7 +213,7 @@ def plan(context, resume=False):
 
 
 def estimate(scene, planned):
-    """snowbuild.estimate.BakeEstimate of a planned bake from scratch (a quick probe, about half a second),
+    """snowbuild.estimate.BakeEstimate of a planned bake from scratch (a quick probe, about 0.3 s),
     remembered for the panel; None for a Resume (its frames' times are known) or when the probe itself
     failed (the bake then says why, with its own message)."""
     if not planned.starts_with_scan:

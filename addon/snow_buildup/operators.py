@@ -113,13 +113,13 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         planned = self._plan(context)
         if planned is None:
             return {"CANCELLED"}
-        # Before any heavy work, what it will cost (a probe of about half a second); a bake estimated to
-        # take long or much memory is shown and asked for, as Blender asks before anything it cannot undo.
+        # Before any heavy work, what it will cost (a probe of about 0.3 s); a bake estimated to take long
+        # or much memory is shown and asked for, as Blender asks before anything it cannot undo.
         estimated = baking.estimate(context.scene, planned)
-        self._reasons = baking.confirmation_reasons(context, estimated)
-        if self._reasons:
+        reasons = baking.confirmation_reasons(context, estimated)
+        if reasons:
             self._confirming = (planned, estimated)
-            self._lines = baking.confirmation_lines(estimated, self._reasons)
+            self._lines = baking.confirmation_lines(estimated, reasons)
             print("Snow: " + " ".join(self._lines), flush=True)
             return context.window_manager.invoke_props_dialog(self, width=520)
         return self._run_modal(context, planned, estimated)
@@ -176,7 +176,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         self._job.wait(10.0)
         self._end_modal(context)
 
-    def _update_status(self, context, force=False):
+    def _update_status(self, context):
         status = "Snow: " + self._job.status()
         if status == self._status:
             return  # redraw only for news: a redraw costs far more than a timer tick
@@ -184,7 +184,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         # STATUS_SECONDS (in Xvfb a redraw takes 0.2-0.5 s, and redrawing each tick starved the main loop).
         now = time.perf_counter()
         ticking = self._job.scan_percent() is not None and not self._job.cancel_requested
-        if ticking and not force and now - getattr(self, "_status_time", 0.0) < STATUS_SECONDS:
+        if ticking and now - getattr(self, "_status_time", 0.0) < STATUS_SECONDS:
             return
         self._status, self._status_time = status, now
         context.window_manager.progress_update(self._job.fraction())

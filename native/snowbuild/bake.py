@@ -424,7 +424,7 @@ class Bake:
 
         OpenVDB's mesh-to-volume looks at the interrupter only between its steps, and some steps of a
         large scene cannot be interrupted (merging the voxelized triangles, classifying the band's signs:
-        up to 1.1 s for the issue's 100 m plane, measured). So the conversion runs in a thread of its own
+        up to 1.24 s after a cancel on the issue's 100 m plane, measured). So the conversion runs in a thread of its own
         and the bake waits for it while watching the interrupter: once canceled, the bake ends at once and
         the conversion, which writes nothing, is left to stop at its next check, dropping its grid. The
         thread is not a daemon: an interpreter that exits meanwhile waits the moment it takes."""
@@ -442,9 +442,13 @@ class Bake:
             finally:
                 done.set()
         threading.Thread(target=convert, name="snowbuild-scan").start()
-        while not done.wait(SCAN_POLL):
-            if self.interrupter.canceled:
-                raise _core.Cancelled("canceled during the scan conversion")
+        try:
+            while not done.wait(SCAN_POLL):
+                if self.interrupter.canceled:
+                    raise _core.Cancelled("canceled during the scan conversion")
+        except BaseException:
+            self.interrupter.cancel()  # Ctrl-C in this thread, say: the conversion stops too
+            raise
         if "error" in outcome:
             raise outcome["error"]
         return outcome["solid"]

@@ -207,12 +207,11 @@ def _probe_settings(settings: Mapping[str, Any], s: float, patch_area: float) ->
 
 
 def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interrupter: Optional[Any] = None,
-                  memory_budget: float = DEFAULT_BUDGET, probe_voxels: int = PROBE_VOXELS,
-                  probe: bool = True) -> BakeEstimate:
+                  memory_budget: float = DEFAULT_BUDGET, probe_voxels: int = PROBE_VOXELS) -> BakeEstimate:
     """Estimate a bake of ``meshes`` (snowbuild.Mesh, world space) with ``settings`` (a scene settings dict).
 
-    Runs the probe (two scan conversions and one or two frames, about 0.3 s) unless ``probe`` is False or
-    the scan conversion would be refused for memory; ``interrupter`` cancels it (snowbuild.Cancelled).
+    Runs the probe (two scan conversions and one or two frames, about 0.3 s) unless the scan conversion
+    would be refused for memory; ``interrupter`` cancels it (snowbuild.Cancelled).
     Raises ValueError for bad settings or meshes, as the bake would.
     """
     from .bake import band_half_width  # bake imports this module
@@ -232,9 +231,6 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
                             frame_seconds=None, probe_voxel_size=None, probe_seconds=0.0,
                             note=f"over the memory budget of {size(memory_budget)}: the scan conversion will "
                                  f"refuse it; use a larger voxel size", **common)
-    if not probe:
-        return BakeEstimate(voxels=guessed, memory_bytes=scan_bytes, packages=None, scan_seconds=None,
-                            frame_seconds=None, probe_voxel_size=None, probe_seconds=0.0, **common)
     started = time.perf_counter()
     lo, hi = _bounds(meshes)
     patch_area = (hi[0] - lo[0]) * (hi[1] - lo[1])

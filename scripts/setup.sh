@@ -8,6 +8,7 @@ build="${SNOWBUILD_BUILD_DIR:-$repo/build}"
 packages=(
   blender                 # the host application (3.4.1 on Debian 12)
   cmake g++ make          # the build
+  patchelf                # the add-on zip bundles the engine's libraries (addon/bundle_libs.py)
   libopenvdb-dev libboost-iostreams-dev libtbb-dev libblosc-dev
   pybind11-dev python3-dev
   python3-numpy python3-pytest python3-openvdb   # tests; python3-openvdb reads our files independently

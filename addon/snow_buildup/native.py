@@ -16,8 +16,9 @@ _module = None
 HOW_TO_FIX = (
     "Install the add-on from the snow_buildup-<version>.zip that the CMake build makes (it bundles the "
     "engine), or put the directory holding the snowbuild package (build/python of a checkout) on Blender's "
-    "Python path, e.g. with the PYTHONPATH environment variable. The engine is built for Debian 12's "
-    "Blender 3.4 with the system Python 3.11 and libopenvdb 10."
+    "Python path, e.g. with the PYTHONPATH environment variable. The zip's engine is a CPython 3.11 "
+    "module for Linux x86-64 (glibc 2.34 or newer) that brings its own OpenVDB and other libraries: it "
+    "loads in a Blender whose Python is 3.11, such as Debian 12's Blender 3.4 or an official 4.2."
 )
 
 

@@ -217,6 +217,22 @@ def test_free_removes_only_its_own_files(straight, tmp_path):
     assert bake.free(tmp_path / "does-not-exist") == []
 
 
+def test_free_keeps_an_unbound_vdb_unless_its_metadata_names_its_frame(straight, tmp_path):
+    import shutil
+    import snowbuild
+    out = tmp_path / "cache"
+    assert snowbuild_cmd("run", SCENE, "--out", out, "--frames", "1").returncode == 0
+    shutil.copy(out / "snow_0001.vdb", out / "snow_0005.vdb")  # another frame's file under this name
+    grids, _ = snowbuild.read_vdb(str(out / "snow_0001.vdb"))
+    snowbuild.write_vdb(str(out / "snow_0006.vdb"), list(grids.values()))  # someone's VDB: no frame stamp
+    snowbuild.write_vdb(str(out / "snow_0007.vdb"), list(grids.values()), {"frame": 7})  # a killed bake's
+    (out / "snow_0008.vdb").write_bytes(b"not a vdb")
+    before = {n: (out / n).read_bytes() for n in ("snow_0005.vdb", "snow_0006.vdb", "snow_0008.vdb")}
+    removed = sorted(os.path.basename(p) for p in bake.free(out))
+    assert removed == ["snow_0000.json", "snow_0000.vdb", "snow_0001.json", "snow_0001.vdb", "snow_0007.vdb"]
+    assert {n: (out / n).read_bytes() for n in before} == before
+
+
 @pytest.mark.parametrize("args, message", [
     (["--frames", "two"], r"--frames must be N \(frames 1\.\.N\) or FIRST-LAST"),
     (["--frames", "5-2"], r"--frames 5-2: need 0 <= FIRST <= LAST"),

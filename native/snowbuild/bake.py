@@ -254,12 +254,24 @@ def cached_frames(directory: str | os.PathLike) -> int:
     return _cached(os.fspath(directory))[0]
 
 
+def _written_by_a_bake(path: str, frame: int) -> bool:
+    """Whether the VDB at `path`, which no frame JSON binds (a bake killed between its renames), says
+    in its own file metadata (read alone, bounded) that a bake wrote it for `frame`."""
+    if os.path.islink(path) or not os.path.isfile(path):
+        return os.path.islink(path)  # a link is only ever removed, never followed
+    try:
+        return _core.read_vdb_metadata(path).get("frame") == frame
+    except (OSError, RuntimeError, ValueError):
+        return False
+
+
 def free(directory: str | os.PathLike) -> list[str]:
     """Delete the files a bake wrote in `directory` (snow_NNNN.vdb/.json and their temporaries), nothing else.
 
     Returns the paths removed. The directory itself and any other file in it are left alone, and so is a
     VDB that its frame's JSON says is not the one the bake wrote (another size: a file put there by
-    someone else). Raises CacheBusy while a bake writes the directory.
+    someone else), or that no JSON binds and whose own metadata does not name its frame. Raises CacheBusy
+    while a bake writes the directory.
     """
     directory = os.fspath(directory)
     removed: list[str] = []
@@ -277,6 +289,9 @@ def free(directory: str | os.PathLike) -> list[str]:
             if not m.group(3) and isinstance(binding, Mapping) and \
                     cache_files.binding_differs(path, binding, digest=False) not in ("", "missing"):
                 continue
+            if not m.group(3) and not isinstance(binding, Mapping) and m.group(2) != "json" and \
+                    not _written_by_a_bake(path, int(m.group(1))):
+                continue  # no JSON binds it and its own metadata does not name its frame: another's file
             if os.path.isfile(path) or os.path.islink(path):
                 os.remove(path)
                 removed.append(path)

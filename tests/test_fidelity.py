@@ -109,15 +109,16 @@ def test_plate_holds_snow_below_and_sheds_it_above_the_limit(plate_run):
     # Below the limit: the share of the snow that fell (on the plate and on its snow) that stays. Above
     # it: the snow on the face, away from the ridge cap its level 4 cm high end face rightly holds (the
     # plain V/fall ratio counts that cap against a projected face of only 1.2 m x cos(slope)).
-    # Below the limit the issue asks 85%. Measured (-5 C / -15 C): level 98.5% / 90.0%, 20 deg 96.7% /
-    # 82.1%, 35 deg 92.9% / 71.4%, 10 deg inside the limit 66.0% / 59.4% (the paper's rule 10-53%). On
+    # Below the limit the issue asks 85%. Measured (-5 C / -15 C): level 100.4% / 96.4%, 20 deg 100.2% /
+    # 94.1%, 35 deg 99.2% / 86.6%, 10 deg inside the limit 87.0% / 73.8% (the paper's rule 10-53%; before
+    # the draped layer 98.5 / 90.0, 96.7 / 82.1, 92.9 / 71.4 and 66.0 / 59.4%). On
     # steep plates the loss is at the edges, and mostly physical: the layer's low end may be no more than
     # limit - slope steeper than the plate, so at 10 deg inside the limit it must ramp up over 5.7 layer
     # depths (29 cm of 120 at -5 C, 46 cm at -15 C), and a ramp at the limit loses 12.5% / 20.9% of the
     # layer, the side ramps 3.8% / 8.3% more (the snow on the plate: measured 13.4% / 20.5% and 13.3% /
     # 13.1% before the side edges sent remainders inwards). Held in steps below what is measured, so none
     # can slip back.
-    floor = 0.85 if r["slope"] == 0.0 else 0.65 if r["slope"] <= r["limit"] - 20.0 else 0.55
+    floor = 0.93 if r["slope"] == 0.0 else 0.82 if r["slope"] <= r["limit"] - 20.0 else 0.70
     if r["slope"] <= r["limit"] - 10.0 + 1e-9:
         assert r["kept_emitted"] >= floor
     elif r["slope"] >= r["limit"] + 5.0 - 1e-9:

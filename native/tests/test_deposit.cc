@@ -134,3 +134,62 @@ TEST(Deposit, MaskedReinitializationCanBeCanceled)
     MaskedReinitializer reinitialize(*surface);
     EXPECT_THROW(reinitialize(*surface, changed, &interrupter), Cancelled);
 }
+
+namespace {
+
+constexpr double kLayerVoxel = 0.01;
+
+openvdb::FloatGrid::Ptr scanned(const std::vector<Mesh>& meshes)
+{
+    initializeOpenVdb();
+    ScanOptions o;
+    o.voxelSize = kLayerVoxel;
+    o.halfWidthVoxels = 10.0;
+    return scanConvert(meshes, o);
+}
+
+} // namespace
+
+TEST(Deposit, DrapedLayerFollowsACurvedSurfaceAndAddsWhatItMeasures)
+{
+    // A ball of 0.2 m and a layer 0.3 m wide on its top: no tangent plane's shape fits there.
+    const auto solid = scanned({test::sphere(0.2, openvdb::Vec3d(0.0))});
+    auto surface = solid->deepCopy();
+    const double before = levelSetVolume(*surface), height = 3.0 * kLayerVoxel;
+    const DrapedLayer layer(*surface, *solid, openvdb::Vec3d(0, 0, 0.2), 0.3, 15.0, 4.0 * kLayerVoxel);
+    const double measured = layer.measure(0.3, 0.8, height);
+    const DepositPlan plan = layer.plan(0.3, 0.8, height);
+    EXPECT_NEAR(plan.added, measured, 1e-12);
+    ASSERT_GT(measured, 1e-3);  // about 0.6 h over the cap's ~0.25 m^2
+    const float under = at(*surface, openvdb::Vec3d(0, 0, -0.2));
+    const float flank = at(*surface, openvdb::Vec3d(0.2, 0, 0));
+    openvdb::MaskGrid changed(false);
+    applyPlan(*surface, changed, plan);
+    MaskedReinitializer(*surface, kLayerReinitIterations, kLayerReinitReachVoxels)(*surface, changed);
+    // The top rises by F(0) = (1 - alpha / 2) h; the volume OpenVDB measures is what the layer measured.
+    EXPECT_NEAR(at(*surface, openvdb::Vec3d(0, 0, 0.2 + 0.6 * height)), 0.0, 0.5 * kLayerVoxel);
+    EXPECT_NEAR(levelSetVolume(*surface) - before, measured, 0.03 * measured);
+    // Nothing under the ball or on its vertical flank, past the limit.
+    EXPECT_EQ(at(*surface, openvdb::Vec3d(0, 0, -0.2)), under);
+    EXPECT_NEAR(at(*surface, openvdb::Vec3d(0.2, 0, 0)), flank, 0.1 * kLayerVoxel);
+}
+
+TEST(Deposit, DrapedLayerNeverComesOutOnAWallsOtherFace)
+{
+    // A ground with a wall two voxels thick standing on it; the layer's site right at the wall's foot.
+    const auto solid = scanned({test::box({-0.5f, -0.5f, -0.2f}, {0.5f, 0.5f, 0.0f}),
+                                test::box({0.0f, -0.5f, 0.0f}, {0.02f, 0.5f, 0.3f})});
+    auto surface = solid->deepCopy();
+    const DrapedLayer layer(*surface, *solid, openvdb::Vec3d(-0.015, 0, 0), 0.3, 15.0, 4.0 * kLayerVoxel);
+    const DepositPlan plan = layer.plan(0.3, 0.8, 3.0 * kLayerVoxel);
+    ASSERT_GT(plan.added, 1e-3);
+    std::int64_t farSide = 0, wallFace = 0;
+    for (const auto& [ijk, value] : plan.writes) {
+        const openvdb::Vec3d x = ijk.asVec3d() * kLayerVoxel;
+        if (x.x() > 0.02 + 0.5 * kLayerVoxel) ++farSide;
+        // The wall's near face (vertical) within the air well above the layer holds no snow.
+        if (x.z() > 0.1 && value <= 0.0f && surface->tree().getValue(ijk) > 0.0f) ++wallFace;
+    }
+    EXPECT_EQ(farSide, 0);
+    EXPECT_EQ(wallFace, 0);
+}

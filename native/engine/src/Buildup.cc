@@ -277,8 +277,10 @@ double inwardClimb(SurfaceProbe& solid, const Vec3d& at, const Support& below, c
 /// of 61.9% / 56.6% (35 degrees: 92.9% / 71.4% instead of 90.5% / 70.5%). Elsewhere: down the tangent
 /// plane where it slopes (by more than a quarter voxel across the domain), else towards the lowest part
 /// of the surface round the domain's rim (a hollow), on ground level all round nowhere (zero): it
-/// deposits again where it is. Never in a random direction.
-openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, SurfaceProbe& probe, Random& random)
+/// deposits again where it is. Never in a random direction. With @a inwards false (a chain whose
+/// deposits held almost nothing more than kHoldInwardStalls times) never inwards: such a chain went back
+/// and forth across a ridge for hundreds of hops.
+openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, bool inwards, SurfaceProbe& probe, Random& random)
 {
     const Vec3d& n = site.normal;
     const double R = site.radius, dx = run.context.voxelSize;
@@ -287,7 +289,7 @@ openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, Surface
     const bool tilted = R * tilt > 0.25 * dx;
     SurfaceProbe solid(*run.context.solid);
     const Vec3d edge = objectEdgeDirection(site.surfacePoint, R, dx, solid, random);
-    if (edge.lengthSqr() > 0.0) {
+    if (inwards && edge.lengthSqr() > 0.0) {
         const Vec3d inwards = site.surfacePoint - edge * R;
         const Support below = supportBelow(inwards, 8.0 * R, dx, solid);
         const double steepest = std::min(kHoldInwardSlope, 90.0 - run.context.angleOfRepose - kHoldInwardMargin);
@@ -297,6 +299,39 @@ openvdb::Vec3d holdHeading(const FrameRun& run, const DepositSite& site, Surface
     return dropDirection(site.surfacePoint, n, R, dx, probe, random);
 }
 
+/// Whether a deposit that adds @a added holds (almost) none of package @a p.
+bool isStall(double added, const Package& p) { return added < kHoldStallShare * p.volume; }
+
+/// DepositDomain::Hold where the stable shape over the tangent plane holds (almost) none of package @a p
+/// (isStall): the layer draped over phi_D at the site instead (DrapedLayer), kHoldDomain to
+/// kHoldMaxDomain package radii wide, its height fitted to hold the package. Replaces @a plan, and the
+/// site's centre and radius, where it holds more.
+void drapeLayer(const FrameRun& run, const Package& p, DepositSite& site, DepositPlan& plan)
+{
+    const double target = p.volume, alpha = run.settings.alpha, widest = kHoldMaxDomain * p.radius();
+    const DrapedLayer layer(run.surface, *run.context.solid, site.surfacePoint, widest, run.context.angleOfRepose,
+                            kHoldDrapeVoxels * run.context.voxelSize);
+    const double top = layer.maxHeight();
+    if (top <= 0.0) return;
+    double most = plan.added, radius = 0.0, height = 0.0;
+    for (double r = kHoldDomain * p.radius();; r = std::min(r * 1.25, widest)) {
+        const double full = layer.measure(r, alpha, top);
+        if (full > target) {
+            radius = r;
+            height = largestBelow([&](double h) { return layer.measure(r, alpha, h); }, 0.0, 0.0, top, full, target,
+                                  run.minVolume);
+            break;
+        }
+        if (full > most) most = full, radius = r, height = top;
+        if (r >= widest) break;
+    }
+    if (radius <= 0.0) return;
+    plan = layer.plan(radius, alpha, height);
+    plan.layer = true;
+    site.centre = site.surfacePoint;
+    site.radius = radius;
+}
+
 /// The raise of phi_D for package @a p at the stable site its trace found (the site FitVolume settles
 /// on replaces @a site). Reads only.
 DepositPlan planPackage(const FrameRun& run, const Package& p, DepositSite& site)
@@ -304,9 +339,11 @@ DepositPlan planPackage(const FrameRun& run, const Package& p, DepositSite& site
     if (run.settings.depositDomain == DepositDomain::Hold) {
         const DepositShape shape = holdDeposit(run, p, site);
         DepositPlan plan = planDeposit(run.surface, shape);
+        if (isStall(plan.added, p)) drapeLayer(run, p, site, plan);
         SurfaceProbe probe(run.surface);
         Random random(mixSeed(p.id, 0xD20Bull));
-        site.lowest = site.centre + holdHeading(run, site, probe, random) * site.radius;
+        const bool inwards = p.stalls + (isStall(plan.added, p) ? 1 : 0) <= kHoldInwardStalls;
+        site.lowest = site.centre + holdHeading(run, site, inwards, probe, random) * site.radius;
         return plan;
     }
     DepositShape shape = shapeAt(run, site, site.radius);
@@ -384,11 +421,24 @@ int assignWaves(std::vector<ScheduledDeposit>& deposits)
     return waves;
 }
 
+/// What a buffer of deposits changed, for the re-initialization: the voxels written by deposits of F_s
+/// and those written by draped layers, which are re-initialized further from the crossing (see
+/// kLayerReinitReachVoxels).
+struct ChangedVoxels
+{
+    explicit ChangedVoxels(const openvdb::FloatGrid& surface) : deposits(false), layers(false)
+    {
+        deposits.setTransform(surface.transform().copy());
+        layers.setTransform(surface.transform().copy());
+    }
+    openvdb::MaskGrid deposits, layers;
+};
+
 /// Apply a batch's outcomes as in package order, then queue remainders in package order. Per wave: plan
 /// the raises in parallel (reads only), write them serially (tree topology is not thread-safe), then
 /// lift the remainders to the raised surface in parallel (reads only).
 void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vector<TraceOutcome>& outcomes,
-                openvdb::MaskGrid& changed)
+                ChangedVoxels& changed)
 {
     std::vector<ScheduledDeposit> deposits;
     for (std::size_t i = 0; i < batch.size(); ++i) {
@@ -417,7 +467,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
             wave[k]->plan = planPackage(run, batch[wave[k]->index], wave[k]->site);
         });
-        for (const ScheduledDeposit* d : wave) applyPlan(run.surface, changed, d->plan);
+        for (const ScheduledDeposit* d : wave) applyPlan(run.surface, d->plan.layer ? changed.layers : changed.deposits, d->plan);
         tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
             ScheduledDeposit& d = *wave[k];
             PathAudit audit(run.context.solid, run.context.voxelSize);
@@ -443,6 +493,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         next.kind = PackageKind::Slide;
         next.id = mixSeed(p.id, std::uint64_t(p.steps));
         next.steps = p.steps;
+        next.stalls = p.stalls + (isStall(added, p) ? 1 : 0);
         run.queue.push_back(next);
         ++run.stats.remainders;
     }
@@ -634,10 +685,10 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     // runs out of packages), then one re-initialization covers everything they changed. Late in a frame
     // the trace batches are small (a few remainders each); re-initializing after each cost ~1 ms apiece.
     std::vector<Package> batch;
-    openvdb::MaskGrid changed(false);
-    changed.setTransform(work->transform().copy());
     std::int64_t pending = 0;
+    ChangedVoxels changed(*work);
     MaskedReinitializer reinitialize(*work);
+    MaskedReinitializer reinitializeLayers(*work, kLayerReinitIterations, kLayerReinitReachVoxels);
     while (!run.queue.empty()) {
         const std::size_t n = std::min<std::size_t>(run.queue.size(), std::size_t(mSettings.bufferSize));
         batch.assign(run.queue.begin(), run.queue.begin() + std::ptrdiff_t(n));
@@ -651,8 +702,10 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         run.stats.timeDeposit += stage.lap();
 
         if (pending >= mSettings.bufferSize || run.queue.empty()) {
-            run.stats.reinitVoxels += std::int64_t(reinitialize(*work, changed, interrupter));
-            changed.clear();
+            run.stats.reinitVoxels += std::int64_t(reinitializeLayers(*work, changed.layers, interrupter));
+            run.stats.reinitVoxels += std::int64_t(reinitialize(*work, changed.deposits, interrupter));
+            changed.layers.clear();
+            changed.deposits.clear();
             pending = 0;
             ++run.stats.batches;
             run.stats.timeReinit += stage.lap();

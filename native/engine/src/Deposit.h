@@ -34,6 +34,7 @@ struct DepositPlan
 {
     std::vector<std::pair<openvdb::Coord, float>> writes;
     double added = 0.0;  ///< m^3, measured on phi_D with a one-voxel smeared Heaviside before and after
+    bool layer = false;  ///< a DrapedLayer's: re-initialized as far as kLayerReinitReachVoxels
 };
 
 /// Plan the union of phi_D with the deposit solid, writing only voxels within the band of the new
@@ -45,6 +46,70 @@ void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const De
 
 /// planDeposit() then applyPlan(); returns the volume really added (m^3).
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);
+
+/// A layer of snow draped over phi_D round a surface point x_s: phi_D itself lowered by
+/// t(x) = min(h, H(x)) F(|x - x_s|), F the shape function of unit height over the layer's radius R and
+/// H(x) the stable height over R for the slope of phi_D at x (ShapeFunction::stableHeight), so the layer
+/// thins out where the surface steepens and is absent past the limit (overhangs, walls). Only voxels
+/// outside the objects, within the layer's reach of phi_D's zero crossing and joined to x_s through such
+/// voxels take part: a layer spreads along the surface, never through a wall or a roof.
+///
+/// Why: a deposit F_s stands on the tangent plane at its centre. On a surface curved at the domain's
+/// scale (a 10 cm package on the Figure 10 bunny's back, the snow round a ground's corners) the plane's
+/// rim cannot get inside phi_D; the domain shrinks to a fraction of the package and holds nothing. In
+/// frame 12 of Figure 10, 2,403 of 3,769 deposits held under 0.01% of their package and their
+/// remainders wandered for hundreds of hops. Snow landing on a rounded back drapes over it.
+class DrapedLayer
+{
+public:
+    /// The voxels of layers up to @a widest radius at @a surfacePoint, at most @a maxHeight high (and a
+    /// couple of voxels inside the band), stable for the angle of repose @a angleOfRepose (degrees).
+    DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::FloatGrid& solid,
+                const openvdb::Vec3d& surfacePoint, double widest, double angleOfRepose, double maxHeight);
+
+    /// The volume (m^3) the layer of radius @a radius (<= widest), profile smoothing @a alpha and centre
+    /// height @a height (<= maxHeight()) adds.
+    double measure(double radius, double alpha, double height) const;
+    /// That layer's writes, and the volume they add.
+    DepositPlan plan(double radius, double alpha, double height) const;
+    double maxHeight() const { return mMaxHeight; }
+
+private:
+    struct Voxel
+    {
+        openvdb::Coord ijk;
+        float old;       ///< phi_D now
+        float distance;  ///< |x - x_s|
+        float stable;    ///< H(x) / R: the highest stable layer there, per unit of radius
+        float slack;     ///< tan of the slope the limit leaves at its foot (less kRimMarginDeg)
+        float rim = 0.0f;  ///< the highest layer its way from a rim allows (taperAtRims)
+    };
+    /// How far inside the limit slope (degrees) a layer may rise.
+    static constexpr double kRimMarginDeg = 5.0;
+    void taperAtRims(const std::vector<openvdb::Coord>& rims);
+    template<typename Body> void forEachLowered(double radius, double alpha, double height, Body&& body) const;
+    void marchAirAbove(DepositPlan& plan, openvdb::FloatGrid& lowered) const;
+
+    const openvdb::FloatGrid& mSurface;
+    const openvdb::FloatGrid& mSolid;
+    std::vector<Voxel> mVoxels;  ///< near the zero crossing: lowered
+    openvdb::Vec3d mSurfacePoint;
+    double mWidest = 0.0;
+    float mReach = 0.0f;
+    double mDx;
+    float mBand;
+    double mMaxHeight;
+};
+
+/// The re-initialization of what draped layers changed: as far from the crossing as a layer's highest
+/// lowering plus the WENO stencil (a layer lowers phi_D by up to kHoldDrapeVoxels at once, and where it
+/// ends sideways, at a rim or a steepening, phi_D - t overstates the distance to the rim's new face), in
+/// twice the pseudo-time steps. On a 0.2 m ball on a ground (r = 8 cm, 1 cm voxels, 10 frames) the
+/// default's 3 voxels and 3 steps left 46,550 pairs of neighbours near the surface a voxel and a half or
+/// more apart, and OpenVDB's volume measure 14% over the volume sampled from the grid; 8 and 6 leave
+/// 3,907 and 4.6%.
+constexpr double kLayerReinitReachVoxels = 8.0;
+constexpr int kLayerReinitIterations = 6;
 
 /// How far from the zero crossing (in voxels) a re-initialization reaches by default: the WENO5
 /// stencil's width. Past it a deposit's union already leaves a distance (see MaskedReinitializer).

@@ -59,6 +59,12 @@ constexpr double kHoldFloor = 0.25;
 /// cap's 1-voxel layer ended at 70 degrees instead of 75.
 constexpr double kHoldInwardSlope = 45.0;
 constexpr double kHoldInwardMargin = 15.0;
+/// DepositDomain::Hold: a deposit holding less than kHoldStallShare of its package stalls its chain;
+/// after kHoldInwardStalls stalls a chain's remainders go downhill only, never inwards again.
+constexpr double kHoldStallShare = 0.01;
+constexpr int kHoldInwardStalls = 2;
+/// DepositDomain::Hold: the highest draped layer (voxels) where the shape over the tangent plane stalls.
+constexpr double kHoldDrapeVoxels = 4.0;
 
 /// Packages one frame may emit: 10 million take about 0.6 GB with their trace state. A scene whose patch
 /// needs more (objects kilometres apart, a tiny radius) is refused before the allocation, not swapped.
@@ -72,6 +78,7 @@ struct Package
     PackageKind kind = PackageKind::Wind;
     std::uint64_t id = 0;  ///< seeds the package's random stream
     int steps = 0;         ///< steps taken, carried over to its remainders
+    int stalls = 0;        ///< deposits of its chain that held (almost) none of it (DepositDomain::Hold)
 
     double radius() const { return std::cbrt(volume * 3.0 / (4.0 * M_PI)); }
 };

@@ -128,12 +128,10 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
 {
     if (mMaxHeight <= 0.0) return;
     // Voxels within the layer's height plus the re-initialization's reach of the zero crossing are
-    // lowered. Deeper inside, lowering would move no crossing. Further out in the air, the voxels are
-    // capped to stay a distance from the lowered ones (see plan()): left as they were, they would jump by
-    // the layer's height just above the new surface, and where layers piled up the jump reached the
-    // crossing itself (OpenVDB's volume measure, which weighs the gradient there, then counted twice the
-    // snow); lowered by the layer's height too, air far above a curved surface sank faster than the
-    // surface under it rose, until it formed pockets of snow in mid-air.
+    // lowered. Deeper inside, lowering would move no crossing; further out in the air, plan() marches
+    // the distance from the lowered ones (marchAirAbove). Lowered by the layer's height too, air far
+    // above a curved surface sank faster than the surface under it rose, until it formed pockets of
+    // snow in mid-air.
     const float reach = mReach = float(mMaxHeight + kReinitReachVoxels * mDx);
     mSurfacePoint = surfacePoint;
     mWidest = widest;
@@ -172,8 +170,8 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
     auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
 
-    // The free voxels: from x_s every way through those near the surface, into the air above only
-    // from below (never from the air down to another surface).
+    // The free voxels near the surface joined to x_s through such voxels (never through the air, so
+    // never to another surface across a gap).
     openvdb::MaskGrid seenGrid(false), nearGrid(false);
     auto seen = seenGrid.getAccessor();
     auto nearSurface = nearGrid.getAccessor();

@@ -48,11 +48,13 @@ void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const De
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);
 
 /// A layer of snow draped over phi_D round a surface point x_s: phi_D itself lowered by
-/// t(x) = min(h, H(x)) F(|x - x_s|), F the shape function of unit height over the layer's radius R and
-/// H(x) the stable height over R for the slope of phi_D at x (ShapeFunction::stableHeight), so the layer
-/// thins out where the surface steepens and is absent past the limit (overhangs, walls). Only voxels
-/// outside the objects, within the layer's reach of phi_D's zero crossing and joined to x_s through such
-/// voxels take part: a layer spreads along the surface, never through a wall or a roof.
+/// t(x) = min(h, H, rim) F(d), F the shape function of unit height over the layer's radius R, d the
+/// distance of x's foot (its nearest point of the zero crossing) from x_s, H the stable height over R for
+/// the slope at the foot (ShapeFunction::stableHeight), rim the most a rise from the nearest rim past the
+/// limit allows (taperAtRims): the layer thins out where the surface steepens and is absent past the
+/// limit (overhangs, walls). The free voxels within its reach of the zero crossing and joined to x_s
+/// through such voxels take part, and the objects' voxels under them: a layer spreads along the surface,
+/// never through a wall or a roof. The air above is marched again as a distance (plan()).
 ///
 /// Why: a deposit F_s stands on the tangent plane at its centre. On a surface curved at the domain's
 /// scale (a 10 cm package on the Figure 10 bunny's back, the snow round a ground's corners) the plane's

@@ -78,6 +78,17 @@ inline double eikonalUpdate(double a[3], double dx)
     return (sum + std::sqrt(std::max(sum * sum - 3.0 * (squares - dx * dx), 0.0))) / 3.0;
 }
 
+/// A voxel and its value, smallest value first (ties by coordinate, so the order never depends on
+/// anything but the grid): the frontier of the layer's Dijkstra and fast-marching passes.
+struct LaterEntry
+{
+    bool operator()(const std::pair<float, openvdb::Coord>& a, const std::pair<float, openvdb::Coord>& b) const
+    {
+        return a.first > b.first || (a.first == b.first && b.second < a.second);
+    }
+};
+using NearestFirst = std::priority_queue<std::pair<float, openvdb::Coord>, std::vector<std::pair<float, openvdb::Coord>>, LaterEntry>;
+
 } // namespace
 
 double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape)
@@ -244,9 +255,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         slack.setValue(v.ijk, v.slack);
         highest.setValue(v.ijk, std::numeric_limits<float>::max());
     }
-    using Entry = std::pair<float, openvdb::Coord>;
-    auto later = [](const Entry& a, const Entry& b) { return a.first > b.first || (a.first == b.first && b.second < a.second); };
-    std::priority_queue<Entry, std::vector<Entry>, decltype(later)> queue(later);
+    NearestFirst queue;
     for (const openvdb::Coord& ijk : rims) {
         highest.setValue(ijk, 0.0f);
         slack.setValueOn(ijk, 0.0f);
@@ -307,9 +316,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, openvdb::FloatGrid& lowered) 
     auto objects = mSolid.getConstAccessor();
     auto written = lowered.getAccessor();
     auto value = [&](const openvdb::Coord& ijk) { return written.isValueOn(ijk) ? written.getValue(ijk) : phi.getValue(ijk); };
-    using Entry = std::pair<float, openvdb::Coord>;
-    auto later = [](const Entry& a, const Entry& b) { return a.first > b.first || (a.first == b.first && b.second < a.second); };
-    std::priority_queue<Entry, std::vector<Entry>, decltype(later)> queue(later);
+    NearestFirst queue;
     for (const auto& [ijk, v] : plan.writes) queue.emplace(v, ijk);
     const float band = 0.999f * mBand;
     std::vector<openvdb::Coord> air;

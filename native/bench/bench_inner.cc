@@ -119,7 +119,7 @@ std::optional<DepositSite> groundSite(const Ground& g, SurfaceProbe& probe, Vec3
     return site;
 }
 
-/// The stable shape at @a site, built as Buildup.cc's shapeAt() builds it.
+/// The stable shape at @a site, built as DepositRule.cc's shapeAt() builds it.
 DepositShape shapeAt(const Ground& g, const DepositSite& site)
 {
     DepositShape shape;

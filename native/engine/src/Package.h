@@ -53,7 +53,7 @@ constexpr double kHoldFloor = 0.25;
 /// DepositDomain::Hold: a remainder next to an object's edge goes inwards, away from it, only where
 /// the object there is at most kHoldInwardSlope degrees steep and kHoldInwardMargin degrees inside the
 /// limit slope, or the way inwards climbs it no more steeply than that (across a tilted plate from its
-/// side edges: level); elsewhere it goes downhill (see holdHeading in Buildup.cc). On steeper objects
+/// side edges: level); elsewhere it goes downhill (see holdHeading in DepositRule.cc). On steeper objects
 /// going inwards is climbing: on a 64.6 degree plate at -5 C remainders climbed dozens of times each
 /// and kept no more snow; on the Figure 9 sphere at -2 C (limit 83.9) they climbed its flanks and the
 /// cap's 1-voxel layer ended at 70 degrees instead of 75.

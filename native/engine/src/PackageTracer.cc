@@ -213,7 +213,7 @@ bool chooseDepositSite(const Package& p, const Vec3d& x, const Vec3d& n, const V
         // anything. Where the full domain's rim will not go in (next to an edge), the site first moves
         // away from the drop, up to one domain radius along the surface, before the domain shrinks: a
         // package landing at a table's edge stays on the table. Its height and size are fitted to the
-        // package when it is planned (Buildup.cc).
+        // package when it is planned (DepositRule.cc).
         const double radius = kHoldDomain * p.radius();
         Vec3d at = x, normal = n, away(0.0);
         for (double walked = 0.0;; walked += c.voxelSize) {

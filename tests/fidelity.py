@@ -226,6 +226,35 @@ def _top_face_snow(sim, slope_deg, margin=0.1, height=0.4, step=None, below_top=
     return total
 
 
+def plate_stable_maximum(slope_deg, limit_deg, fall, width=PLATE["width"], length=PLATE["length"], step=0.005):
+    """The share of a vertical snowfall of depth @a fall on the plate's top face that the angle of repose
+    lets stay where it fell: the highest snow surface z(x, y) over the face's horizontal projection P with
+    |grad z| <= tan(limit), no higher than the plate plus the fall, and down to the plate at P's edges
+    (no snow stands on air beyond them): z = min(plate + fall, min over edge points b of plate(b) +
+    tan(limit) |x - b|). Its ramps at the edges are what a stable layer must lose: snow that lands on one
+    slides off. (It can be exceeded only by snow standing steeper than the limit, or moved uphill.)"""
+    tan_p, tan_l = np.tan(np.radians(slope_deg)), np.tan(np.radians(limit_deg))
+    half_w, half_l = width / 2, length * np.cos(np.radians(slope_deg)) / 2
+    x = np.arange(-half_w + step / 2, half_w, step)
+    y = np.arange(-half_l + step / 2, half_l, step)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    edge_x = np.concatenate([x, x, np.full_like(y, -half_w), np.full_like(y, half_w)])
+    edge_y = np.concatenate([np.full_like(x, -half_l), np.full_like(x, half_l), y, y])
+    ramp = np.full(X.shape, np.inf)
+    for bx, by in zip(edge_x, edge_y):
+        np.minimum(ramp, by * tan_p + tan_l * np.hypot(X - bx, Y - by), out=ramp)
+    plate_z = Y * tan_p
+    return float(np.minimum(plate_z + fall, ramp).sum() - plate_z.sum()) / (fall * X.size)
+
+
+def cap_edge_bound(limit_deg, depth, radius):
+    """The polar angle (degrees) past which a stable layer at least @a depth thick cannot reach on a
+    sphere of @a radius: its surface may tilt no more than the limit, so on the sphere, whose own tilt is
+    the polar angle a, its thickness can fall off no faster than radius * tan(limit - a) per radian, and
+    to end at the limit it is at most radius * (limit - a)^2 / 2 thick at a."""
+    return limit_deg - np.degrees(np.sqrt(2.0 * depth / radius))
+
+
 @_timed
 def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03):
     """A 0.8 x 1.2 x 0.04 m plate, no ground, tilted slope_deg about X; the fraction of the snow falling
@@ -255,6 +284,7 @@ def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03):
                 # The share of what fell that stays: the emitter covers the footprint of the plate and
                 # its snow, so every package emitted fell on the plate (or on snow it holds).
                 kept_emitted=acc["volume_added"] / acc["volume_emitted"],
+                stable_max=plate_stable_maximum(slope_deg, limit, snowfall * frames),
                 # Snow on the top face away from its high edge, whose level 4 cm end face holds a ridge
                 # cap of stable snow; on a steep plate the cap's stable flank runs ~5x its height down
                 # the face (the face is only 5-10 deg steeper than the flank may be).
@@ -299,7 +329,8 @@ def sphere_cap(temperature, rule, frames=8):
                 edge=float(polar[thin.max()]) if len(thin) else float("nan"),  # last > 0.1 voxel
                 edge_1vx=float(polar[full.max()]) if len(full) else float("nan"),  # last >= 1 voxel
                 first_below_1vx=float(polar[below.min()]) if len(below) else float("nan"),
-                pole_depth=float(depths[:31].mean()), dx=dx, **acc)
+                pole_depth=float(depths[:31].mean()), dx=dx, edge_1vx_bound=float(cap_edge_bound(limit, dx, 1.0)),
+                **acc)
 
 
 # ---- the table -------------------------------------------------------------------------------------
@@ -330,14 +361,16 @@ def describe(r):
                 f"open {r['depth_open'] * 1000:.1f} mm (snowfall x frames {r['expected_open'] * 1000:.0f}), "
                 f"**inside/open {100 * r['fraction']:.2f}%**")
     if r["scene"].startswith("plate"):
-        return (f"limit {r['limit']:.2f}; **kept {100 * r['kept_emitted']:.1f}% of what fell**, on the face "
+        return (f"limit {r['limit']:.2f}; **kept {100 * r['kept_emitted']:.1f}% of what fell** (the angle of repose "
+                f"lets {100 * r.get('stable_max', float('nan')):.1f}% stay), on the face "
                 f"{100 * r['kept_face']:.1f}%; V/fall {100 * r['kept']:.1f}%, top face {100 * r['kept_top']:.1f}%; "
                 f"emitted {r['volume_emitted'] * 1000:.2f} L (= {r['emitted_depth'] * 1000:.1f} mm/frame over the "
                 f"footprint), added {r['volume_added'] * 1000:.2f} L, lost {r['volume_lost'] * 1000:.2f} L")
     if r["scene"].startswith("flat"):
         return (f"depth {r['depth'] * 1000:.1f} mm vs {r['expected'] * 1000:.0f} mm: **{100 * r['ratio']:.1f}%**, "
                 f"CoV {r['depth_cov']:.3f}")
-    return (f"limit {r['limit']:.2f}; **cap edge {r['edge']:.0f}** (>0.1 vx), last >=1 vx {r['edge_1vx']:.0f}, "
+    return (f"limit {r['limit']:.2f}; **cap edge {r['edge']:.0f}** (>0.1 vx), last >=1 vx {r['edge_1vx']:.0f} "
+            f"(a stable layer that thick reaches {r.get('edge_1vx_bound', float('nan')):.1f}), "
             f"first <1 vx {r['first_below_1vx']:.0f}; pole (0-30) depth {r['pole_depth'] * 1000:.1f} mm")
 
 

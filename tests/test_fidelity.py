@@ -104,22 +104,22 @@ def test_plate_holds_snow_below_and_sheds_it_above_the_limit(plate_run):
           f"on the face {100 * r['kept_face']:.1f}% (V/fall {100 * r['kept']:.1f}%, top face {100 * r['kept_top']:.1f}%); "
           f"emitted {r['volume_emitted']:.5f}, added {r['volume_added']:.5f}, lost {r['volume_lost']:.5f} m3 "
           f"({r['seconds']:.1f} s)")
+    print(f"  the angle of repose lets {100 * r['stable_max']:.1f}% stay where it fell (edge ramps at the limit)")
     if not held(rule):
         return  # the paper's rule (package_sphere) is reported, not held to the criterion
-    # Below the limit: the share of the snow that fell (on the plate and on its snow) that stays. Above
-    # it: the snow on the face, away from the ridge cap its level 4 cm high end face rightly holds (the
-    # plain V/fall ratio counts that cap against a projected face of only 1.2 m x cos(slope)).
-    # Below the limit the issue asks 85%. Measured (-5 C / -15 C): level 100.4% / 96.4%, 20 deg 100.2% /
-    # 94.1%, 35 deg 99.2% / 86.6%, 10 deg inside the limit 87.0% / 73.8% (the paper's rule 10-53%; before
-    # the draped layer 98.5 / 90.0, 96.7 / 82.1, 92.9 / 71.4 and 66.0 / 59.4%). On
-    # steep plates the loss is at the edges, and mostly physical: the layer's low end may be no more than
-    # limit - slope steeper than the plate, so at 10 deg inside the limit it must ramp up over 5.7 layer
-    # depths (29 cm of 120 at -5 C, 46 cm at -15 C), and a ramp at the limit loses 12.5% / 20.9% of the
-    # layer, the side ramps 3.8% / 8.3% more (the snow on the plate: measured 13.4% / 20.5% and 13.3% /
-    # 13.1% before the side edges sent remainders inwards). Held in steps below what is measured, so none
-    # can slip back.
+    # Below the limit: the share of the snow that fell (on the plate and on its snow) that stays, held to
+    # the issue's 85% where the angle of repose allows that much, and else to what it allows. A stable
+    # layer must taper to the plate at its edges no steeper than the limit, so snow landing on those
+    # ramps slides off (plate_stable_maximum): 10 deg inside the limit the low edge's ramp runs 5.7
+    # layer depths up the plate; at -15 C the 47.3 deg plate's 8 cm layer can keep at most 71.4% of
+    # 12 cm of snowfall, and a plate twice as large 85.0%. Measured (-5 C / -15 C): level 100.4% / 96.4%,
+    # 20 deg 100.2% / 94.1%, 35 deg 99.2% / 86.6%, 10 deg inside the limit 87.0% / 73.8%, against
+    # stable maxima of 93.3 / 84.8, 92.9 / 83.7, 92.3 / 80.7 and 85.9 / 71.4% (the excess: remainders
+    # sent inwards from the edges, and rounded edges a little steeper than the limit). The paper's rule
+    # keeps 10-53%. The stepwise floors, below what is measured, keep any of it from slipping back.
     floor = 0.93 if r["slope"] == 0.0 else 0.82 if r["slope"] <= r["limit"] - 20.0 else 0.70
     if r["slope"] <= r["limit"] - 10.0 + 1e-9:
+        assert r["kept_emitted"] >= min(0.85, r["stable_max"])
         assert r["kept_emitted"] >= floor
     elif r["slope"] >= r["limit"] + 5.0 - 1e-9:
         assert r["kept_face"] <= 0.02
@@ -155,13 +155,15 @@ def test_sphere_cap_edge_at_the_angle_of_repose(sphere_run):
     rule, r = sphere_run
     print(f"{r['rule']} {r['scene']}: cap edge {r['edge']:.0f} deg (last >= 1 voxel {r['edge_1vx']:.0f}, "
           f"first < 1 voxel {r['first_below_1vx']:.0f}), limit {r['limit']:.2f} ({r['seconds']:.0f} s)")
+    print(f"  a stable layer >= 1 voxel thick can reach at most {r['edge_1vx_bound']:.1f} deg")
     if held(rule):
-        # Thin snow (a tenth of a voxel) ends within 3 deg of the limit (measured +1.2 / +0.6 deg); the
-        # layer at least one voxel thick within 10 deg short of it (measured 9.9 / 7.4 deg short; the
-        # paper's rule 19.9 / 21.4), not the issue's 3: each deposit there holds a thin shape, and the
-        # rest slides past the limit.
+        # Thin snow (a tenth of a voxel) ends within 3 deg of the limit (measured +1.2 / +0.6 deg). The
+        # layer at least one voxel thick within 3 deg of where a stable layer that thick can end: the
+        # snow's surface may tilt no more than the limit, so on the sphere it must thin to nothing over
+        # the last sqrt(2 dx / R) radians (10.1 deg at dx = R / 64; cap_edge_bound). Measured 74 / 58 deg
+        # against bounds of 73.7 / 55.3 (the paper's rule: 64 / 44).
         assert r["limit"] - 3.0 <= r["edge"] <= r["limit"] + 3.0
-        assert r["limit"] - 10.0 <= r["edge_1vx"] <= r["limit"] + 3.0
+        assert r["edge_1vx_bound"] - 3.0 <= r["edge_1vx"] <= r["limit"] + 3.0
 
 
 def test_flat_ground_volume_accounting(flat_run):

@@ -74,7 +74,7 @@ def run_frames(sim, frames):
     stats = [sim.run_frame() for _ in range(frames)]
     grown = snow_volume(sim) - start
     # .get: an older build (a baseline for before/after pictures) lacks blocked and crossings.
-    summed = {k: sum(s.get(k, 0) for s in stats) for k in ("emitted", "deposits", "lost", "remainders",
+    summed = {k: sum(s.get(k, 0) for s in stats) for k in ("emitted", "deposits", "lost", "remainders", "entrained",
                                                            "blocked", "crossings", "volume_emitted",
                                                            "volume_added", "volume_lost", "volume_discarded")}
     added = summed["volume_added"]

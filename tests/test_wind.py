@@ -24,7 +24,7 @@ def building_wind():
     ground = slab((-5, -5, -0.3), (5, 5, 0), "ground")
     building = slab((-1, -1, 0), (1, 1, 2), "building")
     solid = snowbuild.scan_convert([ground, building], 0.1, half_width=4)
-    field = snowbuild.WindField(solid, settings(wind_speed=1.0, wind_resolution=48))
+    field = snowbuild.WindField(solid, settings(wind_speed=1.0, wind_resolution=64))
     return field, field.solve()
 
 
@@ -246,3 +246,44 @@ def test_wind_domain_follows_the_solid_not_the_snow():
     bare, snowed = snowbuild.WindField(solid, s), snowbuild.WindField(solid, s, surface=sim.surface)
     assert (snowed.origin, snowed.dims, snowed.cell_size) == (bare.origin, bare.dims, bare.cell_size)
     assert snowed.solve()["solid_cells"] > bare.solve()["solid_cells"]
+
+
+def _post_in_wind(rule):
+    """A 5 cm post 0.7 m high on a ground slab in 4 m/s wind along +X, 4 frames of 2 cm; the snow depth
+    at the post's upwind foot (8 cm from its axis) and on a ring 25 cm from it, each averaged round the
+    upwind half-circle."""
+    meshes = [slab((-1.5, -1.0, -0.1), (1.5, 1.0, 0.0), "ground"), slab((-0.025, -0.025, 0.0), (0.025, 0.025, 0.7), "post")]
+    s = settings(radius=0.05, snowfall=0.02, temperature=-5.0, seed=5, wind_speed=4.0, wind_resolution=64)
+    if rule is not None:
+        s.deposit_domain = rule
+    solid = snowbuild.scan_convert(meshes, 0.025, half_width=snowbuild.required_half_width(s.radius, 0.025))
+    sim = snowbuild.Simulation(solid, s)
+    entrained = sum(sim.run_frame().get("entrained", 0) for _ in range(4))
+    a = np.radians(np.linspace(100.0, 260.0, 17))  # the upwind half, facing -X
+
+    def depth(radius):
+        zs = np.arange(-0.05, 0.6, 0.002)
+        xy = np.c_[radius * np.cos(a), radius * np.sin(a)]
+        p = np.stack([np.repeat(xy[:, :1], len(zs), 1), np.repeat(xy[:, 1:], len(zs), 1),
+                      np.broadcast_to(zs, (len(a), len(zs)))], -1).reshape(-1, 3)
+        top = lambda grid: zs[np.argmax(grid.sample(p).reshape(len(a), -1) > 0, axis=1)]  # noqa: E731
+        return float(np.mean(top(sim.surface) - top(sim.solid)))
+
+    return depth(0.08), depth(0.25), entrained
+
+
+def test_wind_carries_snow_off_a_post_instead_of_down_it():
+    # Snow blown against a thin post's face slid down it (slide packages ignore the wind) and grew a
+    # drift at its upwind foot from the post's whole height: a table's legs in 4 m/s wind had 28 / 25 cm
+    # at 8 cm from their upwind feet against 18 / 17 cm at 25 cm. On the default rule the wind carries
+    # it off a face too steep to hold it where the air along the face beats gravity (entrainedBy):
+    # 15 / 17 against 19 / 15 cm. Measured here: 9.1 cm at the foot against 12.4 on the ring (24.8
+    # against 14.4 before); the paper's rule, unchanged, 11.7 against 10.2. With 48 wind cells instead of
+    # 64 the flow round the post is too coarse to carry much off its windward face (17 against 9 cm).
+    foot, ring, entrained = _post_in_wind(None)
+    paper_foot, paper_ring, paper_entrained = _post_in_wind("package_sphere")
+    print(f"post in 4 m/s wind: upwind foot {100 * foot:.1f} cm, 25 cm out {100 * ring:.1f} cm, "
+          f"{entrained} carried off; the paper's rule {100 * paper_foot:.1f} / {100 * paper_ring:.1f} cm, "
+          f"{paper_entrained}")
+    assert entrained > 0 and paper_entrained == 0
+    assert foot <= ring

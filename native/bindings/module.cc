@@ -190,6 +190,7 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["emitted"] = s.emitted;
     d["deposits"] = s.deposits;
     d["reemitted"] = s.reemitted;
+    d["entrained"] = s.entrained;
     d["slid"] = s.slid;
     d["skipped"] = s.skipped;
     d["lost"] = s.lost;

@@ -191,6 +191,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         const Package& p = batch[i];
         const TraceOutcome& o = outcomes[i];
         run.stats.reemitted += o.reemitted;
+        run.stats.entrained += o.entrained;
         run.stats.skipped += o.skipped;
         run.stats.crossings += o.crossings;
         run.stats.slid += o.slid ? 1 : 0;

@@ -103,6 +103,7 @@ struct TraceOutcome
     enum class End { Deposit, LeftDomain, OutOfSteps, Blocked } end = End::OutOfSteps;
     DepositSite site;
     int reemitted = 0;
+    int entrained = 0;  ///< times the wind carried it off a face too steep to hold it
     int skipped = 0;
     int crossings = 0;  ///< moves whose path crossed phi_S (the audit of the free-path invariant; 0)
     bool slid = false;

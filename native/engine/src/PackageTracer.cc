@@ -15,6 +15,9 @@ using openvdb::Vec3d;
 
 constexpr double kGravity = 9.81;
 constexpr int kMaxNudges = 32;
+// At most this many times a package is carried off a steep face by the wind (entrainedBy); then it
+// slides down the face as in still air, so a package pinned in an eddy cannot loop.
+constexpr int kMaxEntrainments = 8;
 // After this many stable points in a row whose deposit test failed, smaller domains are tried too. A
 // package in a pit about its own size (between a bunny's feet, in the dent of an earlier deposit) fails
 // the full-size test at every point it can reach and used to slide there until it ran out of steps.
@@ -249,6 +252,30 @@ bool chooseDepositSite(const Package& p, const Vec3d& x, const Vec3d& n, const V
     return false;
 }
 
+/// Whether the wind carries a package at surface point @a x (normal @a n, slope @a theta degrees) off
+/// the face, and to where (@a carried: a package radius and a voxel out, through free space).
+///
+/// On a face at slope theta, gravity pulls a resting package down it with g sin(theta); the air drags
+/// it with (u - v) / tau, tau = v_t / g, so from rest the air along the face, u_t, wins where
+/// |u_t| > v_t sin(theta). Without this a package touching a table's leg in a 4 m/s wind slid down the
+/// leg, whose face does not feel the wind, and grew a drift at its foot (the table's legs caught snow
+/// from their whole height); a face the snow could rest on (stable) is never left this way. A departure
+/// from the paper, whose slide packages ignore the wind: DepositDomain::Hold only, as its other ones.
+bool entrainedBy(const TraceContext& c, SurfaceProbe& probe, const Vec3d& x, const Vec3d& n, double theta,
+                 double r, Vec3d& carried)
+{
+    if (!c.wind || c.settings->depositDomain != DepositDomain::Hold) return false;  // the paper's slide packages ignore the wind
+    const Vec3d beside = x + n * r;
+    if (probe.value(beside) < 0.0) return false;
+    const Vec3d air = airAt(c, beside);
+    const Vec3d along = air - n * air.dot(n);
+    if (along.length() <= c.settings->terminalSpeed * std::sin(theta * M_PI / 180.0)) return false;
+    const double away = freeDistance(probe, x, n, r + c.voxelSize, c.voxelSize);
+    if (away < 0.5 * c.voxelSize) return false;
+    carried = x + n * away;
+    return true;
+}
+
 } // namespace
 
 TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe)
@@ -263,6 +290,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
     Vec3d velocity = airAt(c, p.position) + Vec3d(0, 0, -c.settings->terminalSpeed);
     const double r = p.radius();
     int failedTests = 0;  // consecutive stable points without room for a deposit
+    int entrained = 0;    // times the wind carried it off a steep face
     auto finish = [&](TraceOutcome::End end) {
         outcome.end = end;
         outcome.crossings = audit.crossings();
@@ -319,6 +347,21 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
             ++failedTests;
         } else {
             failedTests = 0;
+        }
+        // A face too steep to hold snow does not hold it against the wind either: where the air along
+        // the face pulls harder than gravity does, the package is carried off with it.
+        if (!isStable(theta, c.angleOfRepose) && entrained < kMaxEntrainments) {
+            Vec3d carried;
+            if (entrainedBy(c, probe, x, n, theta, r, carried)) {
+                ++entrained;
+                ++outcome.entrained;
+                audit(x, carried);
+                p.position = carried;
+                velocity = airAt(c, carried);
+                velocity -= n * std::min(velocity.dot(n), 0.0);  // never into the face it leaves
+                p.kind = PackageKind::Wind;
+                continue;
+            }
         }
         // Unstable (or no room to deposit): slide one voxel along gravity in the tangent plane, staying
         // on the surface; off an edge, into the air beside it (it falls from there).

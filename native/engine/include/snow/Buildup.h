@@ -62,6 +62,7 @@ struct FrameStats
     std::int64_t emitted = 0;      ///< packages emitted from the patch
     std::int64_t deposits = 0;     ///< shape raises applied
     std::int64_t reemitted = 0;    ///< slide packages nudged off a downward-facing surface
+    std::int64_t entrained = 0;    ///< times the wind carried a package off a face too steep to hold it
     std::int64_t slid = 0;         ///< packages that slid at least one step
     std::int64_t skipped = 0;      ///< stable points where the deposit test failed (section 4.4)
     std::int64_t lost = 0;         ///< packages that left the domain or ran out of steps

@@ -112,12 +112,12 @@ def test_plate_holds_snow_below_and_sheds_it_above_the_limit(plate_run):
     # layer must taper to the plate at its edges no steeper than the limit, so snow landing on those
     # ramps slides off (plate_stable_maximum): 10 deg inside the limit the low edge's ramp runs 5.7
     # layer depths up the plate; at -15 C the 47.3 deg plate's 8 cm layer can keep at most 71.4% of
-    # 12 cm of snowfall, and a plate twice as large 85.0%. Measured (-5 C / -15 C): level 100.4% / 96.4%,
-    # 20 deg 100.2% / 94.1%, 35 deg 99.2% / 86.6%, 10 deg inside the limit 87.0% / 73.8%, against
+    # 12 cm of snowfall, and a plate twice as large 85.0%. Measured (-5 C / -15 C): level 100.6% / 97.9%,
+    # 20 deg 100.8% / 95.3%, 35 deg 100.2% / 89.5%, 10 deg inside the limit 90.7% / 75.1%, against
     # stable maxima of 93.3 / 84.8, 92.9 / 83.7, 92.3 / 80.7 and 85.9 / 71.4% (the excess: remainders
     # sent inwards from the edges, and rounded edges a little steeper than the limit). The paper's rule
     # keeps 10-53%. The stepwise floors, below what is measured, keep any of it from slipping back.
-    floor = 0.93 if r["slope"] == 0.0 else 0.82 if r["slope"] <= r["limit"] - 20.0 else 0.70
+    floor = 0.95 if r["slope"] == 0.0 else 0.85 if r["slope"] <= r["limit"] - 20.0 else 0.72
     if r["slope"] <= r["limit"] - 10.0 + 1e-9:
         assert r["kept_emitted"] >= min(0.85, r["stable_max"])
         assert r["kept_emitted"] >= floor
@@ -160,7 +160,7 @@ def test_sphere_cap_edge_at_the_angle_of_repose(sphere_run):
         # Thin snow (a tenth of a voxel) ends within 3 deg of the limit (measured +1.2 / +0.6 deg). The
         # layer at least one voxel thick within 3 deg of where a stable layer that thick can end: the
         # snow's surface may tilt no more than the limit, so on the sphere it must thin to nothing over
-        # the last sqrt(2 dx / R) radians (10.1 deg at dx = R / 64; cap_edge_bound). Measured 74 / 58 deg
+        # the last sqrt(2 dx / R) radians (10.1 deg at dx = R / 64; cap_edge_bound). Measured 75 / 58 deg
         # against bounds of 73.7 / 55.3 (the paper's rule: 64 / 44).
         assert r["limit"] - 3.0 <= r["edge"] <= r["limit"] + 3.0
         assert r["edge_1vx_bound"] - 3.0 <= r["edge_1vx"] <= r["limit"] + 3.0

@@ -220,16 +220,19 @@ def test_figure12_wind_makes_the_snow_on_the_ground_non_uniform():
         print(f"Figure 12, wind {speed} m/s: windward/leeward mean depth per building "
               + ", ".join(f"{w:.3f}/{l:.3f} m = {w / max(l, 1e-6):.2f}" for w, l in sides)
               + f"; wind re-solved in frames {[i + 1 for i, x in enumerate(solved) if x]}"
+              + f"; carried off steep faces {sum(s.get('entrained', 0) for s in stats)}"
               + f"; {sum(s['time_total'] for s in stats):.1f} s")
     still, windy = np.mean(ratios[0.0]), np.mean(ratios[1.0])
     print(f"Figure 12: mean windward/leeward ratio {still:.2f} in still air, {windy:.2f} in wind")
-    # Still air: both sides alike, up to the shot noise of the strips: a package (r = 0.1 m) is 4.2 L and
-    # stays where it lands, so a 2 m2 strip holds ~57 of them, +-13% (measured 0.84 and, mirrored, 0.88;
-    # the paper's rule, which spreads each package over a ~10 r random walk, 0.92).
-    assert abs(still - 1.0) < 0.2
+    # Still air: both sides alike. A package (r = 0.1 m) is 4.2 L and stays where it lands, so a 2 m2
+    # strip holds ~57 of them; placed independently they gave +-13% of shot noise (measured 0.84 and,
+    # mirrored, 0.88); jittered over the patch (even snowfall), 1.05.
+    assert abs(still - 1.0) < 0.15
     # Wind: more on the windward side than in still air (the lee lies in the snow shadow of the roof,
-    # which catches what the wind would have carried there).
-    assert windy - still > 0.5  # measured 1.70 against 0.84
+    # which catches what the wind would have carried there). Measured 1.43 against 1.05. It was 1.82
+    # against 0.84 while snow blown against a windward wall slid down it to its foot whatever the air
+    # along the wall did, and before even snowfall took the still-air ratio's noise out.
+    assert windy - still > 0.25
     assert all(wind > s for wind, s in zip(ratios[1.0], ratios[0.0]))
 
 

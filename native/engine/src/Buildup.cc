@@ -80,6 +80,42 @@ openvdb::BBoxd insideWorldBox(const openvdb::FloatGrid& grid)
     return openvdb::BBoxd(grid.indexToWorld(box.min()) - Vec3d(half), grid.indexToWorld(box.max()) + Vec3d(half));
 }
 
+/// @a count points uniformly at random over the patch at (@a x0, @a y0) of @a sx x @a sy: the paper's
+/// emission.
+std::vector<openvdb::Vec2d> uniformPoints(std::int64_t count, double x0, double y0, double sx, double sy,
+                                          Random& random)
+{
+    std::vector<openvdb::Vec2d> points(static_cast<std::size_t>(count));
+    for (openvdb::Vec2d& p : points) {
+        const double x = x0 + random.uniform() * sx;
+        p = openvdb::Vec2d(x, y0 + random.uniform() * sy);
+    }
+    return points;
+}
+
+/// @a count points over the patch, one in each of @a count cells, chosen at random, of a grid about as
+/// fine as the count, each at a random place in its cell; in random order, so a batch is spread over the
+/// whole patch as before. A package stands for some 10^5 flakes, whose fall is even at the package's
+/// scale; placed independently (uniformPoints), packages land in Poisson clumps: with 5 cm packages in
+/// a 1 cm frame only ~19 land on a square metre, the count in a deposit's 20 cm disc varies by 50%, and
+/// a thin first layer came out as islands. The default rule (DepositDomain::Hold) emits this way.
+std::vector<openvdb::Vec2d> jitteredPoints(std::int64_t count, double x0, double y0, double sx, double sy,
+                                           Random& random)
+{
+    const std::int64_t nx = std::max<std::int64_t>(1, std::llround(std::sqrt(double(count) * sx / sy)));
+    const std::int64_t ny = std::max<std::int64_t>(1, (count + nx - 1) / nx);
+    std::vector<std::int64_t> cells(std::size_t(nx * ny));
+    for (std::size_t i = 0; i < cells.size(); ++i) cells[i] = std::int64_t(i);
+    for (std::size_t i = cells.size(); i > 1; --i) std::swap(cells[i - 1], cells[random.next() % i]);  // Fisher-Yates
+    std::vector<openvdb::Vec2d> points(static_cast<std::size_t>(count));
+    const double cx = sx / double(nx), cy = sy / double(ny);
+    for (std::size_t i = 0; i < points.size(); ++i) {
+        const double x = x0 + (double(cells[i] % nx) + random.uniform()) * cx;
+        points[i] = openvdb::Vec2d(x, y0 + (double(cells[i] / nx) + random.uniform()) * cy);
+    }
+    return points;
+}
+
 /// The package volume the settings emit.
 double packageVolume(const BuildupSettings& s) { return 4.0 / 3.0 * M_PI * std::pow(s.radius, 3); }
 
@@ -417,9 +453,12 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     const std::int64_t count = std::int64_t(std::floor(wanted));
     const double carry = wanted - double(count);
     Random random(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)));
+    const std::vector<openvdb::Vec2d> starts = mSettings.depositDomain == DepositDomain::Hold
+        ? jitteredPoints(count, patchLo.x(), patchLo.y(), patchX, patchY, random)
+        : uniformPoints(count, patchLo.x(), patchLo.y(), patchX, patchY, random);
     for (std::int64_t i = 0; i < count; ++i) {
         Package p;
-        p.position = Vec3d(patchLo.x() + random.uniform() * patchX, patchLo.y() + random.uniform() * patchY, patchZ);
+        p.position = Vec3d(starts[std::size_t(i)].x(), starts[std::size_t(i)].y(), patchZ);
         p.volume = vPackage;
         p.id = mixSeed(mixSeed(mSettings.seed, std::uint64_t(mFrame + 1)), std::uint64_t(i));
         run.queue.push_back(p);

@@ -20,6 +20,7 @@ add_library(snowengine STATIC
   engine/src/ScanConvert.cc
   engine/src/SettingsSchema.cc
   engine/src/Solidify.cc
+  engine/src/StickMask.cc
   engine/src/VdbFile.cc
   engine/src/WindField.cc
 )

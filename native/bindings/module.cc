@@ -10,6 +10,7 @@
 #include "snow/Meshing.h"
 #include "snow/ScanConvert.h"
 #include "snow/SettingsSchema.h"
+#include "snow/StickMask.h"
 #include "snow/ShapeFunction.h"
 #include "snow/VdbFile.h"
 
@@ -19,6 +20,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <array>
 #include <deque>
 #include <string>
@@ -96,8 +98,25 @@ std::vector<FaceT> toFaces(const py::object& obj, const std::string& what)
     return faces;
 }
 
+std::vector<std::uint8_t> toSticks(const py::object& obj, const std::string& what)
+{
+    std::vector<std::uint8_t> sticks;
+    if (obj.is_none()) return sticks;
+    const py::array a = py::array::ensure(obj);
+    if (!a || a.ndim() != 1) throw snow::InvalidInput(what + " must be a one-dimensional array, one flag per face");
+    const char kind = a.dtype().kind();
+    if (kind != 'b' && kind != 'i' && kind != 'u') {
+        throw snow::InvalidInput(what + " must hold booleans (or 0 and 1), got dtype " + dtypeName(a));
+    }
+    auto values = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
+    auto view = values.unchecked<1>();
+    sticks.resize(size_t(view.shape(0)));
+    for (py::ssize_t i = 0; i < view.shape(0); ++i) sticks[size_t(i)] = view(i) != 0;
+    return sticks;
+}
+
 snow::Mesh makeMesh(const std::string& name, const py::object& vertices, const py::object& triangles,
-                    const py::object& quads)
+                    const py::object& quads, const py::object& sticks)
 {
     const std::string prefix = "mesh '" + name + "': ";
     snow::Mesh mesh;
@@ -105,6 +124,7 @@ snow::Mesh makeMesh(const std::string& name, const py::object& vertices, const p
     mesh.points = toPoints(vertices, prefix + "vertices");
     mesh.triangles = toFaces<openvdb::Vec3I, 3>(triangles, prefix + "triangles");
     mesh.quads = toFaces<openvdb::Vec4I, 4>(quads, prefix + "quads");
+    mesh.sticks = toSticks(sticks, prefix + "sticks");
     snow::validateMesh(mesh);
     return mesh;
 }
@@ -337,8 +357,11 @@ PYBIND11_MODULE(_core, m)
 
     py::class_<snow::Mesh>(m, "Mesh")
         .def(py::init(&makeMesh), py::arg("name"), py::arg("vertices"), py::arg("triangles") = py::none(),
-             py::arg("quads") = py::none())
+             py::arg("quads") = py::none(), py::arg("sticks") = py::none())
         .def_readonly("name", &snow::Mesh::name)
+        .def_property_readonly("non_sticking_faces", [](const snow::Mesh& s) {
+            return std::size_t(std::count(s.sticks.begin(), s.sticks.end(), std::uint8_t(0)));
+        }, "Faces on which snow does not stick (they still block snow and wind).")
         .def_property_readonly("vertex_count", [](const snow::Mesh& s) { return s.points.size(); })
         .def_property_readonly("triangle_count", [](const snow::Mesh& s) { return s.triangles.size(); })
         .def_property_readonly("quad_count", [](const snow::Mesh& s) { return s.quads.size(); })
@@ -415,6 +438,23 @@ PYBIND11_MODULE(_core, m)
        py::arg("open_meshes") = snow::OpenMeshPolicy::Solidify, py::arg("solidify_thickness") = 3.0,
        py::arg("shell_offset") = 1.0,
        py::arg("memory_budget") = double(std::size_t(8) << 30), py::arg("interrupter") = nullptr, Release());
+
+    py::class_<openvdb::BoolGrid, openvdb::BoolGrid::Ptr>(m, "VoxelMask")
+        .def_property_readonly("name", &openvdb::BoolGrid::getName)
+        .def_property_readonly("voxel_size", [](const openvdb::BoolGrid& g) { return g.voxelSize()[0]; })
+        .def_property_readonly("active_voxel_count", [](const openvdb::BoolGrid& g) {
+            return g.tree().activeVoxelCount();
+        })
+        .def("__repr__", [](const openvdb::BoolGrid& g) {
+            return "<snowbuild.VoxelMask '" + g.getName() + "' " + std::to_string(g.tree().activeVoxelCount()) +
+                   " active voxels>";
+        });
+
+    m.def("no_stick_mask", [](const std::vector<snow::Mesh>& meshes, double voxelSize, snow::Interrupter* interrupter) {
+        return snow::buildNoStickMask(meshes, voxelSize, interrupter);
+    }, py::arg("meshes"), py::arg("voxel_size"), py::arg("interrupter") = nullptr, Release(),
+       "The voxels next to faces that hold no snow (Mesh sticks), for Simulation(no_stick=...); None when "
+       "snow may stick on every face.");
 
     py::class_<snow::DualLevelSet>(m, "DualLevelSet")
         .def(py::init<FloatGrid::Ptr>(), py::arg("solid"))
@@ -549,13 +589,32 @@ PYBIND11_MODULE(_core, m)
         .def("to_dict", &settingsToDict);
 
     py::class_<snow::Simulation>(m, "Simulation")
-        .def(py::init<FloatGrid::Ptr, const snow::BuildupSettings&>(), py::arg("solid"), py::arg("settings"))
+        .def(py::init([](FloatGrid::Ptr solid, const snow::BuildupSettings& s, openvdb::BoolGrid::Ptr noStick) {
+            snow::Simulation sim(std::move(solid), s);
+            sim.setNoStickMask(std::move(noStick));
+            return sim;
+        }), py::arg("solid"), py::arg("settings"), py::arg("no_stick") = nullptr)
         .def_static("restore", [](FloatGrid::Ptr solid, FloatGrid::Ptr surface, const snow::BuildupSettings& s,
-                                  int frame, double carry, const std::vector<FloatGrid::Ptr>& wind) {
-            return snow::Simulation(std::move(solid), std::move(surface), s, frame, carry,
-                                    openvdb::GridPtrVec(wind.begin(), wind.end()));
+                                  int frame, double carry, const std::vector<FloatGrid::Ptr>& wind,
+                                  openvdb::BoolGrid::Ptr noStick) {
+            snow::Simulation sim(std::move(solid), std::move(surface), s, frame, carry,
+                                 openvdb::GridPtrVec(wind.begin(), wind.end()));
+            sim.setNoStickMask(std::move(noStick));
+            return sim;
         }, py::arg("solid"), py::arg("surface"), py::arg("settings"), py::arg("frame"),
-           py::arg("emission_carry"), py::arg("wind_state") = std::vector<FloatGrid::Ptr>())
+           py::arg("emission_carry"), py::arg("wind_state") = std::vector<FloatGrid::Ptr>(),
+           py::arg("no_stick") = nullptr)
+        .def_property_readonly("no_stick", &snow::Simulation::noStickMask)
+        .def("sticks_at", [](const snow::Simulation& sim, const py::object& points) {
+            const auto pts = toPoints(points, "points");
+            py::array_t<bool> out(py::ssize_t(pts.size()));
+            bool* v = out.mutable_data();
+            for (size_t i = 0; i < pts.size(); ++i) {
+                v[i] = !sim.noStickMask() || snow::sticksAt(*sim.noStickMask(), *sim.solid(), openvdb::Vec3d(pts[i]));
+            }
+            return out;
+        }, py::arg("points"), "Whether snow landing at each world point (N, 3) may stay there: false on the "
+                              "bare surface of a face that holds no snow.")
         .def("wind_state", [](const snow::Simulation& sim) {
             std::vector<FloatGrid::Ptr> out;
             for (const auto& g : sim.windState()) out.push_back(openvdb::gridPtrCast<FloatGrid>(g));

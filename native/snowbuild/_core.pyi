@@ -35,9 +35,12 @@ class Mesh:
         vertices: npt.ArrayLike,
         triangles: Optional[npt.ArrayLike] = None,
         quads: Optional[npt.ArrayLike] = None,
+        sticks: Optional[npt.ArrayLike] = None,  # per face, triangles then quads: False = snow does not stick
     ) -> None: ...
     @property
     def name(self) -> str: ...
+    @property
+    def non_sticking_faces(self) -> int: ...  # faces that block snow and wind but hold none
     @property
     def vertex_count(self) -> int: ...
     @property
@@ -71,6 +74,20 @@ class LevelSet:
         self, isovalue: float = 0.0, adaptivity: float = 0.0
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int32]]: ...
     def copy(self) -> "LevelSet": ...
+
+class VoxelMask:
+    """A set of voxels (OpenVDB BoolGrid): see no_stick_mask."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def voxel_size(self) -> float: ...
+    @property
+    def active_voxel_count(self) -> int: ...
+
+def no_stick_mask(meshes: list[Mesh], voxel_size: float,
+                  interrupter: Optional[Interrupter] = None) -> Optional[VoxelMask]:
+    """The voxels next to faces that hold no snow (Mesh sticks), for Simulation(no_stick=...): built from
+    the same meshes at the solid's voxel size; None when snow may stick on every face. GIL released."""
 
 class DualLevelSet:
     """The static solid phi_S and the dynamic snow surface phi_D; the snow layer is phi_D - phi_S."""
@@ -139,10 +156,16 @@ def settings_schema() -> list[dict]:
 
 class Simulation:
     """The dual level set plus the buildup state between frames; one run_frame() call runs one frame."""
-    def __init__(self, solid: LevelSet, settings: BuildupSettings) -> None: ...
+    def __init__(self, solid: LevelSet, settings: BuildupSettings, no_stick: Optional[VoxelMask] = None) -> None: ...
     @staticmethod
     def restore(solid: LevelSet, surface: LevelSet, settings: BuildupSettings, frame: int,
-                emission_carry: float, wind_state: list[LevelSet] = ...) -> "Simulation": ...
+                emission_carry: float, wind_state: list[LevelSet] = ...,
+                no_stick: Optional[VoxelMask] = None) -> "Simulation": ...
+    @property
+    def no_stick(self) -> Optional[VoxelMask]: ...  # not saved with a frame: rebuilt from the meshes
+    def sticks_at(self, points: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """Whether snow landing at each world point may stay: False on the bare surface of a face that
+        holds no snow."""
     def wind_state(self) -> list[LevelSet]:
         """Grids wind_x, wind_y, wind_z, wind_p, wind_solid to save with a frame (empty in still air)."""
     @property

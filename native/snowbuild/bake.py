@@ -399,6 +399,8 @@ class Bake:
         h = hashlib.sha256()
         for m in meshes:
             h.update(f"{m.name}\0{m.vertex_count}\0{m.triangle_count}\0{m.quad_count}\0{m.area:.12e}\0".encode())
+            if m.non_sticking_faces:  # only then: a digest of meshes that hold snow everywhere stays as it was
+                h.update(f"no-stick {m.non_sticking_faces}\0".encode())
         return "counts:" + h.hexdigest()
 
     def _emit(self, kind: str, frame: int, last: int, seconds: float = 0.0,
@@ -454,7 +456,8 @@ class Bake:
                 cache_files.unlink_quietly(os.path.join(self.directory, name))
 
     def _scan_convert(self) -> Any:
-        """The scene's solid, by a scan conversion that a cancel stops within SCAN_POLL seconds.
+        """The scene's solid and its no-stick mask (or None), by a scan conversion that a cancel stops within
+        SCAN_POLL seconds.
 
         OpenVDB's mesh-to-volume looks at the interrupter only between its steps, and some steps of a
         large scene cannot be interrupted (merging the voxelized triangles, classifying the band's signs:
@@ -464,13 +467,14 @@ class Bake:
         thread is not a daemon: an interpreter that exits meanwhile waits the moment it takes."""
         args = (self.meshes, self.settings["voxel_size"], self.half_width)
         if self.interrupter is None:
-            return _core.scan_convert(*args)
+            return _core.scan_convert(*args), self._no_stick()
         outcome: dict[str, Any] = {}
         done = threading.Event()
 
         def convert() -> None:
             try:
                 outcome["solid"] = _core.scan_convert(*args, interrupter=self.interrupter)
+                outcome["no_stick"] = self._no_stick()
             except BaseException as error:  # noqa: BLE001  (handed to the bake's thread)
                 outcome["error"] = error
             finally:
@@ -485,7 +489,12 @@ class Bake:
             raise
         if "error" in outcome:
             raise outcome["error"]
-        return outcome["solid"]
+        return outcome["solid"], outcome["no_stick"]
+
+    def _no_stick(self) -> Any:
+        """Where snow does not stick (faces of block objects, faces outside a face mask), or None. Made from
+        the meshes each time, a resume too: the digest holds the meshes' flags, so it is the same mask."""
+        return _core.no_stick_mask(self.meshes, self.settings["voxel_size"], interrupter=self.interrupter)
 
     def _report_estimate(self, last: int) -> None:
         """Before the scan conversion: the estimate given, or made now when asked for (a refused probe is
@@ -587,7 +596,8 @@ class Bake:
                 if needs_wind and not wind:
                     raise CacheMismatch(f"{wind_path} is missing, so the wind cannot resume exactly; free this "
                                         f"cache and bake again")
-                sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind)
+                sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind,
+                                               no_stick=self._no_stick())
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
             else:
                 frame = 0
@@ -597,11 +607,11 @@ class Bake:
                                                     f"size {self.settings['voxel_size']:g} m (up to about "
                                                     f"{estimate / 2**20:.0f} MiB)")
                 t0 = time.perf_counter()
-                solid = self._scan_convert()
+                solid, no_stick = self._scan_convert()
                 if self.interrupter is not None and self.interrupter.canceled:  # before frame 0's long write
                     raise _core.Cancelled("canceled after the scan conversion")
                 solid.name = "solid"
-                sim = _core.Simulation(solid, settings)
+                sim = _core.Simulation(solid, settings, no_stick=no_stick)
                 scan_s = time.perf_counter() - t0
                 self._write_frame(sim, 0, {}, {"scan_seconds": scan_s})
                 result.written.append(0)

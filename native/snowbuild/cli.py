@@ -150,9 +150,15 @@ def _print_progress(p: _bake.Progress) -> None:
 def _check(args: argparse.Namespace) -> int:
     sc = _scene.load_scene(args.scene)
     meshes = sc.meshes()
-    for obj, m in zip(sc.objects, meshes):
+    for obj, m in zip(sc.baked_objects(), meshes):
+        role = f", role {obj.role}" if obj.role != "receive" else ""
+        held = f", snow sticks on {m.triangle_count + m.quad_count - m.non_sticking_faces} faces" \
+            if obj.role == "receive" and m.non_sticking_faces else ""
         _say(f"object {m.name!r}: {obj.source}, {m.vertex_count} vertices, {m.triangle_count} triangles, "
-             f"{m.quad_count} quads, area {m.area:.4g} m2")
+             f"{m.quad_count} quads, area {m.area:.4g} m2{role}{held}")
+    for obj in sc.objects:
+        if obj.role == "ignore":
+            _say(f"object {obj.name!r}: {obj.source}, role ignore (left out of the bake)")
     s = sc.settings
     hw = _bake.band_half_width(s["radius"], s["voxel_size"]) if "radius" in s else 3.0
     est = _core.estimate_scan_bytes(meshes, s["voxel_size"], hw)

@@ -28,6 +28,10 @@ Objects (at least one; names unique and non-empty):
 * ``matrix`` (optional, default identity): the 4x4 object-to-world matrix, row-major as Blender's
   ``matrix_world`` prints (translation in the last column), finite, affine (last row ``0 0 0 1``) and not
   singular. World vertex = matrix @ (x, y, z, 1).
+* ``role`` (optional, one of :data:`ROLES`, default ``"receive"``): ``"block"`` blocks snow and wind but
+  holds no snow (what lands on its bare surface slides off), ``"ignore"`` is left out of the bake.
+* ``stick_weights`` (optional, receiving objects only): one weight on [0, 1] per vertex; a face holds snow
+  when all its corners weigh at least STICK_WEIGHT_THRESHOLD (:func:`face_sticks`), the others shed it.
 
 Settings (all optional; unknown keys are refused with the list of valid ones): ``voxel_size`` and
 ``frames``, and every field of :class:`snowbuild.BuildupSettings`. Their kinds, defaults, ranges and
@@ -54,8 +58,10 @@ from . import _core
 from . import meshio
 
 __all__ = [
+    "ROLES",
     "SCENE_SETTINGS",
     "SETTING_CHOICES",
+    "face_sticks",
     "settings_schema",
     "settings_table_markdown",
     "Scene",
@@ -190,12 +196,27 @@ def buildup_settings(settings: Mapping[str, Any]):
 # ---- objects --------------------------------------------------------------------------------------
 
 _PRIMITIVES = ("plane", "box", "sphere")
+_ROLE_KEYS = ("role", "stick_weights")
 _OBJECT_KEYS = {
-    None: ("name", "mesh", "primitive", "matrix"),
-    "plane": ("name", "primitive", "size", "matrix"),
-    "box": ("name", "primitive", "size", "matrix"),
-    "sphere": ("name", "primitive", "radius", "segments", "matrix"),
+    None: ("name", "mesh", "primitive", "matrix") + _ROLE_KEYS,
+    "plane": ("name", "primitive", "size", "matrix") + _ROLE_KEYS,
+    "box": ("name", "primitive", "size", "matrix") + _ROLE_KEYS,
+    "sphere": ("name", "primitive", "radius", "segments", "matrix") + _ROLE_KEYS,
 }
+# What an object does in the bake: "receive" holds snow (and blocks it and the wind), "block" blocks snow
+# and wind but holds none (a canopy, a fence: snow landing on it slides off), "ignore" is left out.
+ROLES = ("receive", "block", "ignore")
+DEFAULT_ROLE = "receive"
+# A face holds snow when each of its corners has at least this stick weight (as for a vertex group).
+STICK_WEIGHT_THRESHOLD = 0.5
+
+
+def face_sticks(weights: np.ndarray, triangles: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """Per face (triangles, then quads) whether snow may stick there: every corner's weight is at least
+    STICK_WEIGHT_THRESHOLD (the rule the add-on's vertex-group mask uses too)."""
+    held = np.asarray(weights, dtype=np.float64) >= STICK_WEIGHT_THRESHOLD
+    parts = [held[np.asarray(f, dtype=np.int64)].all(axis=1) for f in (triangles, quads) if len(f)]
+    return np.concatenate(parts) if parts else np.zeros(0, bool)
 
 
 # The scene file's primitives, public so that other scene builders (the benchmarks, scripts) make the
@@ -289,6 +310,19 @@ class SceneObject:
     quads: np.ndarray  # int64 (K, 4)
     matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
     source: str = ""  # the mesh file, or "primitive:NAME"
+    role: str = DEFAULT_ROLE  # one of ROLES
+    stick_weights: np.ndarray | None = None  # float (N,) per vertex, or None: snow may stick on every face
+
+    def sticks(self) -> np.ndarray | None:
+        """Per face (triangles, then quads) whether snow may stick: all False for a block object, the
+        stick weights' faces for a masked one; None when it may stick everywhere."""
+        n = len(self.triangles) + len(self.quads)
+        if self.role == "block":
+            return np.zeros(n, bool)
+        if self.stick_weights is None:
+            return None
+        held = face_sticks(self.stick_weights, self.triangles, self.quads)
+        return None if held.all() else held
 
     def world_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(vertices, triangles, quads) with the matrix applied; faces reversed if the matrix mirrors."""
@@ -305,7 +339,7 @@ class SceneObject:
         if not np.isfinite(reach) or reach > MAX_COORDINATE:
             raise ValueError(f"object '{self.name}': its matrix puts vertices {reach:.3g} m from the origin, beyond "
                              f"the {MAX_COORDINATE:g} m the engine can place; bring it nearer the origin")
-        return _core.Mesh(self.name, v, t if len(t) else None, q if len(q) else None)
+        return _core.Mesh(self.name, v, t if len(t) else None, q if len(q) else None, self.sticks())
 
 
 # Vertices are compared on a grid of this many metres: an object moved and moved back reads a few float32
@@ -315,18 +349,37 @@ GEOMETRY_TOLERANCE = 1e-5
 _DIGEST_PREFIX = "objects:"
 
 
-def geometry_digest(items: Iterable[tuple[str, Any, Any, Any]]) -> str:
-    """The digest of world-space (name, vertices, triangles, quads), to tell whether a cache is of this
-    scene: one SHA-256 per object (vertices to GEOMETRY_TOLERANCE), so a mismatch can name the object."""
+def geometry_digest(items: Iterable[tuple]) -> str:
+    """The digest of world-space (name, vertices, triangles, quads[, role, sticks]), to tell whether a cache
+    is of this scene: one SHA-256 per object (vertices to GEOMETRY_TOLERANCE), so a mismatch can name the
+    object. ``role`` is one of ROLES (default "receive"; an "ignore" object needs no arrays) and ``sticks``
+    the per-face flags of Mesh (None: everywhere). An object that receives snow everywhere digests as it
+    did before roles existed, so older caches stay resumable."""
     per_object = []
-    for name, v, t, q in items:
+    for item in items:
+        name, v, t, q = item[:4]
+        role = item[4] if len(item) > 4 and item[4] else DEFAULT_ROLE
+        sticks = item[5] if len(item) > 5 else None
+        if role == "ignore":
+            per_object.append([name, "", role])
+            continue
         h = hashlib.sha256()
         vertices = np.round(np.asarray(v, dtype=np.float64) / GEOMETRY_TOLERANCE).astype(np.int64)
         for a in (vertices, t, q):
             arr = np.ascontiguousarray(np.asarray(a if a is not None else np.zeros((0, 3)), dtype="<i8"))
             h.update(str(arr.shape).encode() + arr.tobytes())
-        per_object.append([name, h.hexdigest()[:32]])
+        entry = [name, h.hexdigest()[:32]]
+        held = None if sticks is None else np.asarray(sticks, dtype=bool)
+        if role == "block":
+            entry.append(role)
+        elif held is not None and not held.all():
+            entry += [role, hashlib.sha256(np.packbits(held).tobytes() + str(len(held)).encode()).hexdigest()[:32]]
+        per_object.append(entry)
     return _DIGEST_PREFIX + json.dumps(per_object, ensure_ascii=True, separators=(",", ":"))
+
+
+def _digest_role(entry: Any) -> str:
+    return entry[2] if isinstance(entry, list) and len(entry) > 2 else DEFAULT_ROLE
 
 
 def geometry_differences(cached: str, now: str) -> str:
@@ -334,11 +387,21 @@ def geometry_differences(cached: str, now: str) -> str:
     if not (isinstance(cached, str) and cached.startswith(_DIGEST_PREFIX) and now.startswith(_DIGEST_PREFIX)):
         return ""
     try:
-        a = dict(json.loads(cached[len(_DIGEST_PREFIX):]))
-        b = dict(json.loads(now[len(_DIGEST_PREFIX):]))
-    except (ValueError, TypeError):
+        a = {e[0]: e for e in json.loads(cached[len(_DIGEST_PREFIX):])}
+        b = {e[0]: e for e in json.loads(now[len(_DIGEST_PREFIX):])}
+    except (ValueError, TypeError, IndexError, KeyError):
         return ""
-    parts = [f"'{n}' moved or changed shape" for n in b if n in a and a[n] != b[n]]
+    parts = []
+    for n in b:
+        if n not in a or a[n] == b[n]:
+            continue
+        was, role = _digest_role(a[n]), _digest_role(b[n])
+        if was != role:
+            parts.append(f"'{n}' changed role ({was} in the cache, {role} now)")
+        elif a[n][1] != b[n][1]:
+            parts.append(f"'{n}' moved or changed shape")
+        else:
+            parts.append(f"'{n}' holds snow on other faces (its face mask changed)")
     parts += [f"'{n}' is not in the cache" for n in b if n not in a]
     parts += [f"'{n}' is missing" for n in a if n not in b]
     return "; ".join(parts) or "the objects are in another order"
@@ -352,12 +415,17 @@ class Scene:
     settings: dict[str, Any]
     path: str | None = None
 
+    def baked_objects(self) -> list[SceneObject]:
+        """The objects the bake scan-converts: all but those whose role is "ignore", in file order."""
+        return [o for o in self.objects if o.role != "ignore"]
+
     def meshes(self) -> list:
-        """The objects as world-space snowbuild.Mesh values, in file order."""
-        return [o.mesh() for o in self.objects]
+        """The baked objects (baked_objects()) as world-space snowbuild.Mesh values, in file order."""
+        return [o.mesh() for o in self.baked_objects()]
 
     def digest(self) -> str:
-        return geometry_digest((o.name, *o.world_arrays()) for o in self.objects)
+        return geometry_digest((o.name, None, None, None, o.role, None) if o.role == "ignore" else
+                               (o.name, *o.world_arrays(), o.role, o.sticks()) for o in self.objects)
 
     def buildup_settings(self):
         return buildup_settings(self.settings)
@@ -400,6 +468,39 @@ def _load_object(index: int, obj: Any, base_dir: str, where_file: str, names: se
         if key not in allowed:
             raise ValueError(f"{where}: unknown key {key!r}; valid keys here are: {', '.join(allowed)}")
     matrix = _matrix(where, obj.get("matrix"))
+    role = obj.get("role", DEFAULT_ROLE)
+    if role not in ROLES:
+        raise ValueError(f"{where}: 'role' is {role!r} but must be one of {', '.join(repr(r) for r in ROLES)} "
+                         f"(receive: holds snow; block: blocks snow and wind but holds none; ignore: left out)")
+    if "stick_weights" in obj and role != "receive":
+        raise ValueError(f"{where}: 'stick_weights' limits where a receiving object holds snow, but its role is "
+                         f"{role!r}; remove 'stick_weights' or make the role 'receive'")
+    loaded = _load_geometry(obj, where, prim, has_mesh, matrix, base_dir, name)
+    loaded.role = role
+    if "stick_weights" in obj:
+        loaded.stick_weights = _stick_weights(where, obj["stick_weights"], len(loaded.vertices))
+    return loaded
+
+
+def _stick_weights(where: str, value: Any, vertex_count: int) -> np.ndarray:
+    """The per-vertex stick weights of an object, checked: one number on [0, 1] per vertex."""
+    if not isinstance(value, list) or any(isinstance(w, bool) or not isinstance(w, (int, float)) for w in value):
+        raise ValueError(f"{where}: 'stick_weights' must be a list of numbers, one per vertex "
+                         f"(0: snow does not stick, 1: it does; a face holds snow when all its corners are "
+                         f">= {STICK_WEIGHT_THRESHOLD:g})")
+    if len(value) != vertex_count:
+        raise ValueError(f"{where}: 'stick_weights' has {len(value)} values but the object has {vertex_count} "
+                         f"vertices; give one weight per vertex, in the mesh's vertex order")
+    weights = np.array(value, dtype=np.float64)
+    bad = np.flatnonzero(~(np.isfinite(weights) & (weights >= 0.0) & (weights <= 1.0)))
+    if len(bad):
+        raise ValueError(f"{where}: 'stick_weights'[{int(bad[0])}] is {value[int(bad[0])]!r}; each weight must "
+                         f"be on [0, 1]")
+    return weights
+
+
+def _load_geometry(obj: Mapping[str, Any], where: str, prim: Any, has_mesh: bool, matrix: np.ndarray,
+                   base_dir: str, name: str) -> SceneObject:
     if has_mesh:
         rel = obj["mesh"]
         if not isinstance(rel, str) or not rel:
@@ -447,6 +548,9 @@ def scene_from_dict(data: Any, base_dir: str = ".", path: str | None = None) -> 
         raise ValueError(f"{where}: 'objects' must be a non-empty list of objects to put snow on")
     names: set[str] = set()
     objects = [_load_object(i, o, base_dir, where, names) for i, o in enumerate(objs)]
+    if all(o.role == "ignore" for o in objects):
+        raise ValueError(f"{where}: every object's role is 'ignore', so snow has nothing to fall on; give at "
+                         f"least one object the role 'receive' (or 'block')")
     settings = validate_settings(copy.deepcopy(data.get("settings", {})), f"{where}: settings")
     return Scene(objects, settings, path)
 

@@ -6,6 +6,7 @@ add_executable(snowengine_tests
   test_package_tracer.cc
   test_mesh.cc
   test_scan_convert.cc
+  test_stick_mask.cc
   test_vdb_file.cc
   test_wind_field.cc
 )

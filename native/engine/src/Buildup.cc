@@ -321,6 +321,15 @@ openvdb::Vec3d Simulation::landingPoint(const openvdb::Vec3d& start, double radi
     return p.position;
 }
 
+void Simulation::setNoStickMask(openvdb::BoolGrid::Ptr mask)
+{
+    if (mask && mask->transform() != mSolid->transform()) {
+        throw InvalidInput("the no-stick mask's voxels are not the solid's (another voxel size?); build it "
+                           "from the same meshes at the solid's voxel size");
+    }
+    mNoStick = std::move(mask);
+}
+
 openvdb::GridPtrVec Simulation::windState() const
 {
     return mWind ? mWind->exportState() : openvdb::GridPtrVec();
@@ -404,6 +413,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     }
     run.context.domain.lo[2] = surfaceBox.min().z() - margin;
     run.context.solid = mSolid.get();
+    run.context.noStick = mNoStick.get();
 
     const double vPackage = packageVolume(mSettings);
     const double wanted = mSettings.snowfall * patchX * patchY / vPackage + mCarry;

@@ -44,6 +44,11 @@ void validateMesh(const Mesh& mesh)
                 " has a NaN or infinite coordinate; fix or remove it");
         }
     }
+    const std::size_t faces = mesh.triangles.size() + mesh.quads.size();
+    if (!mesh.sticks.empty() && mesh.sticks.size() != faces) {
+        throw InvalidInput("mesh " + quoted(mesh) + ": its sticks list has " + std::to_string(mesh.sticks.size()) +
+            " entries for " + std::to_string(faces) + " faces; give one per face (triangles, then quads) or none");
+    }
     checkIndices(mesh, mesh.triangles, 3, "triangle");
     checkIndices(mesh, mesh.quads, 4, "quad");
     // Only degenerate faces (all corners on a line or a point): scan conversion would make a blob of

@@ -311,7 +311,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         const bool hold = c.settings->depositDomain == DepositDomain::Hold;
         const Vec3d axis = hold ? probe.meanNormal(x, n, kHoldDomain * r) : n;
         const double theta = hold ? std::min(surfaceAngle(axis.z()), surfaceAngle(n.z())) : surfaceAngle(n.z());
-        if (isStable(theta, c.angleOfRepose)) {
+        if (isStable(theta, c.angleOfRepose) && landingSticks(c, x)) {
             if (chooseDepositSite(p, x, n, axis, theta, failedTests, c, probe, random, audit, outcome.site)) {
                 return finish(TraceOutcome::End::Deposit);
             }

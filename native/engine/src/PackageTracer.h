@@ -9,6 +9,7 @@
 #include <limits>
 
 #include "snow/Buildup.h"
+#include "snow/StickMask.h"
 #include "snow/WindField.h"
 
 namespace snow::_internal {
@@ -35,7 +36,16 @@ struct TraceContext
     /// phi_S: guards a buried package's way out and audits that no move crosses an object
     /// (TraceOutcome::crossings); null: neither.
     const openvdb::FloatGrid* solid = nullptr;
+    /// The voxels by faces that hold no snow (StickMask.h); null: snow may stick everywhere.
+    const openvdb::BoolGrid* noStick = nullptr;
 };
+
+/// Whether a package at the stable surface point @a x may deposit there: not on the bare surface of a
+/// face that holds no snow, where it slides on as on a slope steeper than the limit.
+inline bool landingSticks(const TraceContext& c, const openvdb::Vec3d& x)
+{
+    return !c.noStick || !c.solid || sticksAt(*c.noStick, *c.solid, x);
+}
 
 /// Follow a wind package until it touches phi_D (|phi| <= r, true) or leaves the domain or runs out
 /// of steps (false); @a velocity is its velocity, updated in place.

@@ -116,6 +116,12 @@ public:
     /// tracer's fall alone, for checking the flight model. Solves the wind first if needed.
     openvdb::Vec3d landingPoint(const openvdb::Vec3d& start, double radius);
 
+    /// Where snow does not stick (buildNoStickMask(), StickMask.h; null: everywhere it lands stably). Not
+    /// part of the saved state: a restored run is given the same mask again, made from the same meshes.
+    /// Throws InvalidInput when its transform is not phi_S's.
+    void setNoStickMask(openvdb::BoolGrid::Ptr mask);
+    const openvdb::BoolGrid::Ptr& noStickMask() const { return mNoStick; }
+
     /// Half width in voxels that scanConvert() needs for @a radius at @a voxelSize.
     static double requiredHalfWidth(double radius, double voxelSize);
 
@@ -131,6 +137,7 @@ private:
     int mFrame = 0;
     double mCarry = 0.0;
     std::shared_ptr<WindField> mWind;  ///< null in still air
+    openvdb::BoolGrid::Ptr mNoStick;   ///< null: snow sticks wherever it lands stably
     double mSurfaceVolume = 0.0;       ///< V(phi_D) after the last complete frame
     /// Set while runFrame() or landingPoint() runs: a second call from another thread is refused, not
     /// interleaved (each would advance the same frame). Held by pointer so the Simulation stays movable.

@@ -5,6 +5,7 @@
 #include <openvdb/Types.h>
 
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -18,6 +19,9 @@ struct Mesh
     std::vector<openvdb::Vec3s> points;
     std::vector<openvdb::Vec3I> triangles;
     std::vector<openvdb::Vec4I> quads;
+    /// Per face, triangles first and then quads: 0 where snow does not stick (the face still blocks snow
+    /// and wind; see StickMask.h). Empty: snow may stick on every face.
+    std::vector<std::uint8_t> sticks;
 };
 
 /// Edge-use counts of a mesh: a closed, manifold mesh has every edge used by exactly two faces.
@@ -29,8 +33,8 @@ struct MeshTopology
     bool closed() const { return boundaryEdges == 0 && nonManifoldEdges == 0; }
 };
 
-/// Throw InvalidInput, naming the mesh, when it is empty, has non-finite coordinates or indices
-/// outside its vertex array.
+/// Throw InvalidInput, naming the mesh, when it is empty, has non-finite coordinates, indices outside
+/// its vertex array, or a sticks list that is neither empty nor one entry per face.
 void validateMesh(const Mesh& mesh);
 
 /// Count boundary and non-manifold edges. Vertices are matched by index, so a mesh whose faces do not

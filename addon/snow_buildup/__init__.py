@@ -38,6 +38,7 @@ def register():
     properties.register()
     properties.display_changed = baking.update_display
     properties.cache_changed = baking.follow_cache
+    properties.object_changed = geometry_watch.note_object_settings
     for cls in _classes:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object_quick_effects.append(operators.draw_quick_effects_menu)
@@ -61,4 +62,4 @@ def unregister():
     for cls in reversed(_classes):
         bpy.utils.unregister_class(cls)
     properties.unregister()
-    properties.display_changed = properties.cache_changed = None
+    properties.display_changed = properties.cache_changed = properties.object_changed = None

@@ -56,6 +56,14 @@ def _note_change(scene, depsgraph):
             return
 
 
+def note_object_settings(ob):
+    """An object's Snow role or mask changed: the scenes whose cache it was baked from check again."""
+    for scene in bpy.data.scenes:
+        if any(item.object == ob for item in scene.snow_buildup.objects):
+            _changed[scene.name_full] = 0.0
+            _schedule_export()
+
+
 def export_pending(force=False):
     """Export the changed scenes whose edits paused (all of them with ``force``); True if some still wait."""
     waiting = False

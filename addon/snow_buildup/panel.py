@@ -126,6 +126,33 @@ def _section_panel(section, label, closed):
     })
 
 
+class VIEW3D_PT_snow_buildup_object(_SnowPanel, bpy.types.Panel):
+    """The active object's part in the bake: its role and where snow may stay on it."""
+
+    bl_label = "Object"
+    bl_parent_id = "VIEW3D_PT_snow_buildup"
+
+    @classmethod
+    def poll(cls, context):
+        ob = context.object
+        return ob is not None and ob.type == "MESH" and hasattr(ob, "snow_buildup")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        ob = context.object
+        settings = ob.snow_buildup
+        # Like the settings: a cached frame depends on every object's role and mask.
+        layout.enabled = not baking.is_locked(context.scene)
+        layout.prop(settings, "role", text="Role")
+        if settings.role != "RECEIVE":
+            return
+        layout.prop(settings, "stick_mask", text="Sticks On")
+        if settings.stick_mask == "VERTEX_GROUP":
+            layout.prop_search(settings, "vertex_group", ob, "vertex_groups", text="Group")
+
+
 class VIEW3D_PT_snow_buildup_display(_SnowPanel, bpy.types.Panel):
     """What the snow mesh shows; changing it re-meshes the cached frames, no bake needed."""
 
@@ -146,4 +173,4 @@ class VIEW3D_PT_snow_buildup_display(_SnowPanel, bpy.types.Panel):
 
 _sections = tuple(_section_panel(name, label, closed=(name == "PACKAGES"))
                   for name, label in settings_table.SECTIONS)
-classes = (VIEW3D_PT_snow_buildup,) + _sections + (VIEW3D_PT_snow_buildup_display,)
+classes = (VIEW3D_PT_snow_buildup, VIEW3D_PT_snow_buildup_object) + _sections + (VIEW3D_PT_snow_buildup_display,)

@@ -75,6 +75,40 @@ class SnowBuildupObject(bpy.types.PropertyGroup):
     object: PointerProperty(type=bpy.types.Object, name="Object")
 
 
+# An object's part in the bake (``object.snow_buildup``), as the scene format's "role" (snowbuild.scene.ROLES).
+ROLES = (
+    ("RECEIVE", "Receive Snow", "Snow falls on it and stays: it is covered, and it shelters what lies below"),
+    ("BLOCK", "Block Only", "It stops falling snow and the wind but holds none: snow that lands on it slides "
+     "off its edges (a tree canopy, a fence, a railing)"),
+    ("IGNORE", "Ignore", "Left out of the bake: snow and wind pass through it as if it were not there"),
+)
+STICK_MASKS = (
+    ("ALL", "All Faces", "Snow may stay on every face steady enough to hold it"),
+    ("SELECTED", "Selected Faces", "Snow stays only on the faces selected in Edit Mode; the other faces still "
+     "stop snow and wind, but shed what lands on them"),
+    ("VERTEX_GROUP", "Vertex Group", "Snow stays only on faces whose corners all have a weight of 0.5 or more "
+     "in the vertex group; the other faces still stop snow and wind, but shed what lands on them"),
+)
+object_changed = None  # what to do when an object's role or mask changes: set by register() (geometry_watch)
+
+
+def _object_changed(self, _context):
+    if object_changed is not None:
+        object_changed(self.id_data)
+
+
+class SnowBuildupObjectSettings(bpy.types.PropertyGroup):
+    """Snow Buildup settings of one object (``object.snow_buildup``): its role and where snow may stay."""
+
+    role: EnumProperty(name="Snow Role", items=ROLES, default="RECEIVE", update=_object_changed,
+                       description="What this object does in the snow bake")
+    stick_mask: EnumProperty(name="Snow Sticks On", items=STICK_MASKS, default="ALL", update=_object_changed,
+                             description="Where snow may stay on this object")
+    vertex_group: StringProperty(name="Vertex Group", update=_object_changed,
+                                 description="Vertex group of the faces that hold snow (weight 0.5 or more at "
+                                 "every corner of a face)")
+
+
 _annotations = {s.name: _bpy_property(s) for s in settings_table.SETTINGS}
 _annotations.update(
     frame_start=IntProperty(
@@ -113,16 +147,18 @@ SnowBuildupSettings = type("SnowBuildupSettings", (bpy.types.PropertyGroup,), {
     "__doc__": "Snow Buildup settings of a scene",
 })
 
-classes = (SnowBuildupObject, SnowBuildupSettings)
+classes = (SnowBuildupObject, SnowBuildupObjectSettings, SnowBuildupSettings)
 
 
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     bpy.types.Scene.snow_buildup = PointerProperty(type=SnowBuildupSettings)
+    bpy.types.Object.snow_buildup = PointerProperty(type=SnowBuildupObjectSettings)
 
 
 def unregister():
+    del bpy.types.Object.snow_buildup
     del bpy.types.Scene.snow_buildup
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

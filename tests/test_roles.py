@@ -201,3 +201,37 @@ def test_a_block_bake_resumes_exactly(tmp_path):
     xs = np.linspace(-0.6, 0.6, 25)
     grid = np.stack(np.meshgrid(xs, xs, np.linspace(-0.05, 0.8, 35)), -1).reshape(-1, 3)
     assert np.array_equal(a["surface"].sample(grid), b["surface"].sample(grid))
+
+
+def test_command_line_bakes_roles_and_refuses_a_changed_one(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    def write(objects):
+        path = tmp_path / "scene.json"
+        path.write_text(json.dumps({"objects": objects, "settings": dict(
+            {"voxel_size": VOXEL, "frames": FRAMES}, **SETTINGS)}))
+        return path
+
+    def snowbuild_cmd(*args):
+        return subprocess.run([sys.executable, "-m", "snowbuild", *map(str, args)], capture_output=True,
+                              text=True, timeout=120, env=dict(os.environ))
+
+    ghost = dict(CRATE, name="ghost", role="ignore")
+    path = write([GROUND, dict(CRATE, role="block"), ghost])
+    check = snowbuild_cmd("check", path)
+    assert check.returncode == 0, check.stderr
+    assert "object 'crate': primitive:box, 8 vertices, 0 triangles, 6 quads, area 1.68 m2, role block" in check.stdout
+    assert "object 'ghost': primitive:box, role ignore (left out of the bake)" in check.stdout
+    out = tmp_path / "frames"
+    run = snowbuild_cmd("run", path, "--out", out)
+    assert run.returncode == 0, run.stderr
+    grids, _ = snowbuild.read_vdb(str(sb_bake.frame_path(out, FRAMES)))
+    xs = np.linspace(-0.2, 0.2, 7)
+    assert depth_on_top(grids["surface"], grids["solid"], xs, xs, (0.6, 1.0)) <= 0.25 * VOXEL
+    path = write([GROUND, dict(CRATE, role="block"), dict(ghost, role="receive")])
+    run = snowbuild_cmd("run", path, "--out", out, "--frames", FRAMES + 1)
+    assert run.returncode == 2
+    assert "'ghost' changed role (ignore in the cache, receive now)" in run.stderr

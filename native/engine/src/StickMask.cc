@@ -7,7 +7,8 @@
 #include <openvdb/util/Util.h>
 
 #include <cmath>
-#include <memory>
+#include <cstdint>
+#include <limits>
 
 namespace snow {
 
@@ -71,7 +72,7 @@ openvdb::BoolGrid::Ptr buildNoStickMask(const std::vector<Mesh>& meshes, double 
     auto flag = mask->getAccessor();
     for (const Mesh& mesh : meshes) {
         throwIfCanceled(&interrupt);
-        openvdb::Int32Grid index(openvdb::Int32(openvdb::util::INVALID_IDX));  // as OpenVDB makes its own
+        openvdb::Int32Grid index(openvdb::Int32(openvdb::util::INVALID_IDX));  // unset: as OpenVDB's own
         const auto distance = _internal::nearestFaces(mesh, *xform, index, interrupt);
         throwIfCanceled(&interrupt);
         auto faceOf = index.getConstAccessor();

@@ -73,6 +73,18 @@ def test_block_canopy_shelters_the_ground_and_holds_no_snow(canopies):
     assert not sim.sticks_at([[0.0, 0.0, 0.7]])[0] and sim.sticks_at([[1.2, 0.0, 0.0]])[0]
 
 
+def test_a_block_canopy_sheds_at_its_edges(canopies):
+    ring, along = np.linspace(0.55, 0.7, 4), np.linspace(-0.3, 0.3, 7)  # ground 5-20 cm outside two edges
+
+    def beside(sim):
+        return float(np.mean([depth_up(sim, ring, along).mean(), depth_up(sim, -ring, along).mean()]))
+
+    shed, kept = beside(canopies["block"][0]), beside(canopies["receive"][0])
+    print(f"ground beside the canopy: {shed:.4f} m as a block, {kept:.4f} m as a receiver")
+    assert shed >= 1.3 * kept
+    assert sum(s["stuck"] for s in canopies["block"][1]) == 0  # none wanders on its top until out of steps
+
+
 def test_receiving_canopy_holds_snow(canopies):
     sim, _ = canopies["receive"]
     on_top = top_depth(sim, -0.4, 0.4, (0.5, 1.0))

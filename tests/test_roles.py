@@ -120,7 +120,8 @@ def _scene(objects, **settings):
         {"voxel_size": VOXEL, "frames": FRAMES}, **SETTINGS, **settings)})
 
 
-GROUND = {"name": "ground", "primitive": "box", "size": [3, 3, 0.2], "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.1], [0, 0, 0, 1]]}
+GROUND = {"name": "ground", "primitive": "box", "size": [3, 3, 0.2],
+          "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.1], [0, 0, 0, 1]]}
 CRATE = {"name": "crate", "primitive": "box", "size": [0.6, 0.6, 0.4],
          "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]]}
 
@@ -163,8 +164,10 @@ def test_stick_weights_mask_faces_in_the_scene_format(tmp_path):
                                                        r"remove 'stick_weights' or make the role 'receive'"),
     (dict(CRATE, stick_weights=[1] * 7), r"object 'crate': 'stick_weights' has 7 values but the object has 8 "
                                          r"vertices; give one weight per vertex"),
-    (dict(CRATE, stick_weights=[1] * 7 + [1.5]), r"object 'crate': 'stick_weights'\[7\] is 1.5; each weight must be on \[0, 1\]"),
-    (dict(CRATE, stick_weights="top"), r"object 'crate': 'stick_weights' must be a list of numbers, one per vertex"),
+    (dict(CRATE, stick_weights=[1] * 7 + [1.5]),
+     r"object 'crate': 'stick_weights'\[7\] is 1.5; each weight must be on \[0, 1\]"),
+    (dict(CRATE, stick_weights="top"),
+     r"object 'crate': 'stick_weights' must be a list of numbers, one per vertex"),
     (dict(CRATE, stick_weights=[True] * 8), r"object 'crate': 'stick_weights' must be a list of numbers"),
 ])
 def test_bad_roles_and_masks_are_refused_naming_the_object(obj, message):
@@ -173,7 +176,8 @@ def test_bad_roles_and_masks_are_refused_naming_the_object(obj, message):
 
 
 def test_a_scene_of_ignored_objects_is_refused():
-    with pytest.raises(ValueError, match=r"every object's role is 'ignore'.*give at least one object the role 'receive'"):
+    with pytest.raises(ValueError, match=r"every object's role is 'ignore'.*give at least one object the "
+                                         r"role 'receive'"):
         _scene([dict(GROUND, role="ignore")])
 
 

@@ -137,9 +137,10 @@ def _face_sticks(ob, mesh, owners, triangles, quads):
     else:
         group = ob.vertex_groups.get(settings.vertex_group) if settings.vertex_group else None
         if group is None:
-            raise ValueError(f"object '{ob.name}': Snow Sticks On is Vertex Group but "
-                             f"{'no vertex group is chosen' if not settings.vertex_group else repr(settings.vertex_group) + ' is not one of its vertex groups'}; "
-                             f"choose one in the Snow panel's Object section, or stick on All Faces")
+            why = (f"{settings.vertex_group!r} is not one of its vertex groups" if settings.vertex_group
+                   else "no vertex group is chosen")
+            raise ValueError(f"object '{ob.name}': Snow Sticks On is Vertex Group but {why}; choose one in "
+                             f"the Snow panel's Object section, or stick on All Faces")
         weights = np.zeros(len(mesh.vertices))
         for v in mesh.vertices:
             for g in v.groups:

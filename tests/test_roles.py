@@ -251,3 +251,19 @@ def test_command_line_bakes_roles_and_refuses_a_changed_one(tmp_path):
     run = snowbuild_cmd("run", path, "--out", out, "--frames", FRAMES + 1)
     assert run.returncode == 2
     assert "'ghost' changed role (ignore in the cache, receive now)" in run.stderr
+
+
+def test_snow_shed_by_a_wide_level_block_roof_leaves_it():
+    # Shed snow on level ground keeps going the way it went (PackageTracer's downhill): as a random walk
+    # it needed ~(half-width / voxel)^2 steps to leave a level face, so a 5 m roof at 4 cm voxels (62
+    # voxels to an edge: ~3,900 steps against the 5,000 a package may take) lost much of its snow as
+    # out of steps: 194 of 2,090 packages (9.3%). Walking on: 0.
+    roof = box_mesh("roof", (-2.5, -2.5, 0.5), (2.5, 2.5, 0.6), sticks=[0] * 6)
+    floor = box_mesh("floor", (-3.0, -3.0, -0.2), (3.0, 3.0, 0.0))
+    sim, stats = run([floor, roof], frames=1)
+    stuck = sum(s["stuck"] for s in stats)
+    emitted = sum(s["emitted"] for s in stats)
+    on_roof = top_depth(sim, -2.0, 2.0, (0.55, 0.9))
+    print(f"wide block roof: {stuck} of {emitted} packages out of steps, {100 * on_roof:.2f} cm on the roof")
+    assert stuck <= 0.001 * emitted
+    assert on_roof < 0.002

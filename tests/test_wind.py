@@ -252,10 +252,12 @@ def test_wind_domain_follows_the_solid_not_the_snow():
 
 
 def _post_in_wind(rule):
-    """A 5 cm post 0.7 m high on a ground slab in 4 m/s wind along +X, 4 frames of 2 cm; the snow depth
-    at the post's upwind foot (8 cm from its axis) and on a ring 25 cm from it, each averaged round the
-    upwind half-circle."""
-    meshes = [slab((-1.5, -1.0, -0.1), (1.5, 1.0, 0.0), "ground"), slab((-0.025, -0.025, 0.0), (0.025, 0.025, 0.7), "post")]
+    """Three 5 cm posts 0.7 m high, 0.6 m apart across the wind, on a ground slab in 4 m/s wind along +X,
+    4 frames of 2 cm; the snow depth at the posts' upwind feet (8 cm from their axes) and on rings 25 cm
+    from them, each averaged round the upwind half-circles."""
+    ys = (-0.6, 0.0, 0.6)
+    meshes = [slab((-1.5, -1.0, -0.1), (1.5, 1.0, 0.0), "ground")] + [
+        slab((-0.025, y - 0.025, 0.0), (0.025, y + 0.025, 0.7), f"post{i}") for i, y in enumerate(ys)]
     s = settings(radius=0.05, snowfall=0.02, temperature=-5.0, seed=5, wind_speed=4.0, wind_resolution=64)
     if rule is not None:
         s.deposit_domain = rule
@@ -266,10 +268,10 @@ def _post_in_wind(rule):
 
     def depth(radius):
         zs = np.arange(-0.05, 0.6, 0.002)
-        xy = np.c_[radius * np.cos(a), radius * np.sin(a)]
+        xy = np.concatenate([np.c_[radius * np.cos(a), y + radius * np.sin(a)] for y in ys])
         p = np.stack([np.repeat(xy[:, :1], len(zs), 1), np.repeat(xy[:, 1:], len(zs), 1),
-                      np.broadcast_to(zs, (len(a), len(zs)))], -1).reshape(-1, 3)
-        top = lambda grid: zs[np.argmax(grid.sample(p).reshape(len(a), -1) > 0, axis=1)]  # noqa: E731
+                      np.broadcast_to(zs, (len(xy), len(zs)))], -1).reshape(-1, 3)
+        top = lambda grid: zs[np.argmax(grid.sample(p).reshape(len(xy), -1) > 0, axis=1)]  # noqa: E731
         return float(np.mean(top(sim.surface) - top(sim.solid)))
 
     return depth(0.08), depth(0.25), entrained
@@ -280,12 +282,12 @@ def test_wind_carries_snow_off_a_post_instead_of_down_it():
     # drift at its upwind foot from the post's whole height: a table's legs in 4 m/s wind had 28 / 25 cm
     # at 8 cm from their upwind feet against 18 / 17 cm at 25 cm. On the default rule the wind carries
     # it off a face too steep to hold it where the air along the face beats gravity (entrainedBy):
-    # 15 / 17 against 19 / 15 cm. Measured here: 9.1 cm at the foot against 12.4 on the ring (24.8
-    # against 14.4 before); the paper's rule, unchanged, 11.7 against 10.2. With 48 wind cells instead of
-    # 64 the flow round the post is too coarse to carry much off its windward face (17 against 9 cm).
+    # 15 / 17 against 19 / 15 cm. Measured here: 10.4 cm at the feet against 12.4 on the rings (28.2
+    # against 18.1 before); the paper's rule, unchanged, 13.1 against 11.9. With 48 wind cells instead of
+    # 64 the flow round a post is too coarse to carry much off its windward face.
     foot, ring, entrained = _post_in_wind(None)
     paper_foot, paper_ring, paper_entrained = _post_in_wind("package_sphere")
-    print(f"post in 4 m/s wind: upwind foot {100 * foot:.1f} cm, 25 cm out {100 * ring:.1f} cm, "
+    print(f"posts in 4 m/s wind: upwind feet {100 * foot:.1f} cm, 25 cm out {100 * ring:.1f} cm, "
           f"{entrained} carried off; the paper's rule {100 * paper_foot:.1f} / {100 * paper_ring:.1f} cm, "
           f"{paper_entrained}")
     assert entrained > 0 and paper_entrained == 0

@@ -40,11 +40,18 @@ Vec3d randomTangent(const Vec3d& n, Random& random)
 }
 
 /// Gravity (-Z) projected onto the tangent plane, normalized; random where the plane is flat.
-Vec3d downhill(const Vec3d& n, Random& random)
+/// The slide direction on a surface of normal @a n: down the slope; on level ground, on along
+/// @a heading (the way it went last, updated), or a random way where it has none. A fresh random way at
+/// every level step is a random walk: a package shed on a wide level face it may not stick to (a block
+/// role's roof) took (half-width / voxel)^2 steps to leave it, and ran out of them on a 10 m roof.
+Vec3d downhill(const Vec3d& n, Vec3d& heading, Random& random)
 {
     Vec3d t = Vec3d(0, 0, -1) + n * n.z();
     const double len = t.length();
-    return len > 1e-3 ? t / len : randomTangent(n, random);
+    if (len > 1e-3) return t / len;
+    Vec3d on = heading - n * heading.dot(n);
+    heading = on.length() > 0.5 ? on.unit() : randomTangent(n, random);
+    return heading;
 }
 
 } // namespace
@@ -291,6 +298,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
     const double r = p.radius();
     int failedTests = 0;  // consecutive stable points without room for a deposit
     int entrained = 0;    // times the wind carried it off a steep face
+    Vec3d heading(0.0);   // where it last slid on level ground (downhill)
     auto finish = [&](TraceOutcome::End end) {
         outcome.end = end;
         outcome.crossings = audit.crossings();
@@ -339,7 +347,8 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         const bool hold = c.settings->depositDomain == DepositDomain::Hold;
         const Vec3d axis = hold ? probe.meanNormal(x, n, kHoldDomain * r) : n;
         const double theta = hold ? std::min(surfaceAngle(axis.z()), surfaceAngle(n.z())) : surfaceAngle(n.z());
-        if (isStable(theta, c.angleOfRepose) && landingSticks(c, x)) {
+        const bool holds = isStable(theta, c.angleOfRepose) && landingSticks(c, x);
+        if (holds) {
             if (chooseDepositSite(p, x, n, axis, theta, failedTests, c, probe, random, audit, outcome.site)) {
                 return finish(TraceOutcome::End::Deposit);
             }
@@ -348,9 +357,10 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         } else {
             failedTests = 0;
         }
-        // A face too steep to hold snow does not hold it against the wind either: where the air along
-        // the face pulls harder than gravity does, the package is carried off with it.
-        if (!isStable(theta, c.angleOfRepose) && entrained < kMaxEntrainments) {
+        // A face that cannot hold snow (too steep, or one it may not stick to) does not hold it against
+        // the wind either: where the air along the face pulls harder than gravity does, the package is
+        // carried off with it.
+        if (!holds && entrained < kMaxEntrainments) {
             Vec3d carried;
             if (entrainedBy(c, probe, x, n, theta, r, carried)) {
                 ++entrained;
@@ -365,7 +375,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         }
         // Unstable (or no room to deposit): slide one voxel along gravity in the tangent plane, staying
         // on the surface; off an edge, into the air beside it (it falls from there).
-        const Vec3d step = downhill(n, random) * dx;
+        const Vec3d step = downhill(n, heading, random) * dx;
         Vec3d on = x, normal = n;
         if (stepOnSurface(probe, on, normal, step, dx)) {
             p.position = on;

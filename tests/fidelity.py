@@ -205,12 +205,11 @@ def _rotation_x(deg):
     return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
 
 
-def _top_face_snow(sim, slope_deg, margin=0.1, height=0.4, step=None, below_top=0.0):
+def _top_face_snow(sim, slope_deg, margin=0.1, height=0.4, step=None, below_top=0.0, p=PLATE):
     """Snow volume standing on the plate's top face, integrated in the plate's own frame (u along X,
     v up the slope, w along the top face's normal): w above the top face, v up to the high end (so snow
     resting on the 4 cm end face, which faces almost straight up on a steep plate, is not counted),
     u and the low end with a margin for overhangs. Smeared-Heaviside sum of phi_D on a grid of dx/2."""
-    p = PLATE
     h = step or sim.surface.voxel_size / 2
     half_t = p["thickness"] / 2
     u = np.arange(-p["width"] / 2 - margin + h / 2, p["width"] / 2 + margin, h)
@@ -256,7 +255,7 @@ def cap_edge_bound(limit_deg, depth, radius):
 
 
 @_timed
-def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03):
+def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03, scale=1.0):
     """A 0.8 x 1.2 x 0.04 m plate, no ground, tilted slope_deg about X; the fraction of the snow falling
     on its top face's horizontal projection that stays.
 
@@ -264,7 +263,7 @@ def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03):
     kept_top counts only the snow standing on the top face (see _top_face_snow): on a steep plate the
     high end face (0.8 x 0.04 m) faces nearly straight up and legitimately holds snow, which the plain
     ratio counts against a projected top face of only 0.8 x 1.2 x cos(slope)."""
-    p = PLATE
+    p = dict(PLATE, width=PLATE["width"] * scale, length=PLATE["length"] * scale)
     v, q = box((-p["width"] / 2, -p["length"] / 2, -p["thickness"] / 2),
                (p["width"] / 2, p["length"] / 2, p["thickness"] / 2))
     mesh = snowbuild.Mesh("plate", v @ _rotation_x(slope_deg).T, quads=q)
@@ -276,21 +275,27 @@ def plate(slope_deg, temperature, rule, frames=6, voxel=0.01, radius=0.03):
     # The emitter covers the objects' footprint box, which also holds the end face's projection.
     footprint = p["width"] * (p["length"] * cos + p["thickness"] * np.sin(np.radians(slope_deg)))
     limit = 90.0 - snowbuild.angle_of_repose(temperature)
-    picture(sim, f"plate {slope_deg:g} deg {temperature:g} C", rule, np.arange(-0.5, 0.5, 0.005),
-            np.arange(-0.7, 0.7, 0.005))
-    return dict(scene=f"plate {slope_deg:g} deg {temperature:g} C", rule=resolve_rule(rule),
+    picture(sim, f"plate {slope_deg:g} deg {temperature:g} C" + ("" if scale == 1.0 else f" x{scale:g}"), rule,
+            np.arange(-0.5, 0.5, 0.005) * scale, np.arange(-0.7, 0.7, 0.005) * scale)
+    name = f"plate {slope_deg:g} deg {temperature:g} C" + ("" if scale == 1.0 else f" x{scale:g}")
+    return dict(scene=name, rule=resolve_rule(rule),
                 slope=slope_deg, temperature=temperature, limit=limit, frames=frames, voxel=voxel,
-                kept=snow_volume(sim) / falling, kept_top=_top_face_snow(sim, slope_deg) / falling,
+                kept=snow_volume(sim) / falling, kept_top=_top_face_snow(sim, slope_deg, p=p) / falling,
                 # The share of what fell that stays: the emitter covers the footprint of the plate and
                 # its snow, so every package emitted fell on the plate (or on snow it holds).
                 kept_emitted=acc["volume_added"] / acc["volume_emitted"],
-                stable_max=plate_stable_maximum(slope_deg, limit, snowfall * frames),
+                stable_max=plate_stable_maximum(slope_deg, limit, snowfall * frames, p["width"], p["length"]),
                 # Snow on the top face away from its high edge, whose level 4 cm end face holds a ridge
                 # cap of stable snow; on a steep plate the cap's stable flank runs ~5x its height down
                 # the face (the face is only 5-10 deg steeper than the flank may be).
-                kept_face=_top_face_snow(sim, slope_deg, below_top=PLATE_CAP_CLEARANCE) /
+                kept_face=_top_face_snow(sim, slope_deg, below_top=PLATE_CAP_CLEARANCE, p=p) /
                           (falling * (1.0 - PLATE_CAP_CLEARANCE / p["length"])),
                 emitted_depth=acc["volume_emitted"] / footprint / frames, **acc)
+
+
+def large_plate(slope_deg, temperature, rule, frames=6):
+    """plate() at twice the size, 1.6 x 2.4 m: its edge ramps take half the share of its snow."""
+    return plate(slope_deg, temperature, rule, frames, scale=2.0)
 
 
 @_timed
@@ -350,6 +355,8 @@ def all_runs(rule, quick=False):
         slopes = plate_slopes(temperature)
         for slope in (slopes[::3] if quick else slopes):
             yield plate(slope, temperature, rule, frames)
+        if not quick:
+            yield large_plate(slopes[3], temperature, rule, frames)
     yield flat_ground(rule, frames)
     for temperature in ((-8.0,) if quick else (-2.0, -8.0)):
         yield sphere_cap(temperature, rule, 4 if quick else 8)

@@ -125,6 +125,20 @@ def test_plate_holds_snow_below_and_sheds_it_above_the_limit(plate_run):
         assert r["kept_face"] <= 0.02
 
 
+@pytest.mark.parametrize("temperature", [-5.0, -15.0])
+def test_a_plate_large_enough_keeps_85_percent_10_degrees_inside_the_limit(temperature):
+    # The issue's 85% on a plate where the angle of repose allows it: at twice the size (1.6 x 2.4 m) the
+    # edge ramps' share halves, and the stable maximum 10 deg inside the limit is 92.7% / 85.1%
+    # (-5 / -15 C). Measured: 98.9% / 92.5%.
+    limit = 90.0 - snowbuild.angle_of_repose(temperature)
+    r = measured(fidelity.large_plate, round(limit - 10.0, 2), temperature, rule=DEFAULT)
+    print(f"{r['scene']} (limit {r['limit']:.2f}): kept {100 * r['kept_emitted']:.1f}% of what fell, the angle "
+          f"of repose lets {100 * r['stable_max']:.1f}% stay ({r['seconds']:.0f} s)")
+    assert r["stable_max"] >= 0.85
+    assert r["kept_emitted"] >= 0.85
+    check_volume(r)
+
+
 def test_plate_volume_accounting(plate_run):
     check_volume(plate_run[1])
 

@@ -97,12 +97,14 @@ std::vector<openvdb::Vec2d> uniformPoints(std::int64_t count, double x0, double 
 /// fine as the count, each at a random place in its cell; in random order, so a batch is spread over the
 /// whole patch as before. A package stands for some 10^5 flakes, whose fall is even at the package's
 /// scale; placed independently (uniformPoints), packages land in Poisson clumps: with 5 cm packages in
-/// a 1 cm frame only ~19 land on a square metre, the count in a deposit's 20 cm disc varies by 50%, and
-/// a thin first layer came out as islands. The default rule (DepositDomain::Hold) emits this way.
+/// a 1 cm frame only ~19 land on a square metre, 0.6 on a deposit's 20 cm-wide domain, and a thin first
+/// layer came out as islands with wide bare gaps. The default rule (DepositDomain::Hold) emits this way.
 std::vector<openvdb::Vec2d> jitteredPoints(std::int64_t count, double x0, double y0, double sx, double sy,
                                            Random& random)
 {
-    const std::int64_t nx = std::max<std::int64_t>(1, std::llround(std::sqrt(double(count) * sx / sy)));
+    const double aspect = sx > 0.0 && sy > 0.0 ? sx / sy : 1.0;  // a patch of no width: one row or column
+    const std::int64_t nx = std::clamp<std::int64_t>(std::llround(std::sqrt(double(count) * aspect)), 1,
+                                                     std::max<std::int64_t>(count, 1));
     const std::int64_t ny = std::max<std::int64_t>(1, (count + nx - 1) / nx);
     std::vector<std::int64_t> cells(std::size_t(nx * ny));
     for (std::size_t i = 0; i < cells.size(); ++i) cells[i] = std::int64_t(i);

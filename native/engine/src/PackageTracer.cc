@@ -39,7 +39,6 @@ Vec3d randomTangent(const Vec3d& n, Random& random)
     return e1 * std::cos(a) + e2 * std::sin(a);
 }
 
-/// Gravity (-Z) projected onto the tangent plane, normalized; random where the plane is flat.
 /// The slide direction on a surface of normal @a n: down the slope; on level ground, on along
 /// @a heading (the way it went last, updated), or a random way where it has none. A fresh random way at
 /// every level step is a random walk: a package shed on a wide level face it may not stick to (a block
@@ -271,7 +270,7 @@ bool chooseDepositSite(const Package& p, const Vec3d& x, const Vec3d& n, const V
 bool entrainedBy(const TraceContext& c, SurfaceProbe& probe, const Vec3d& x, const Vec3d& n, double theta,
                  double r, Vec3d& carried)
 {
-    if (!c.wind || c.settings->depositDomain != DepositDomain::Hold) return false;  // the paper's slide packages ignore the wind
+    if (!c.wind || c.settings->depositDomain != DepositDomain::Hold) return false;
     const Vec3d beside = x + n * r;
     if (probe.value(beside) < 0.0) return false;
     const Vec3d air = airAt(c, beside);

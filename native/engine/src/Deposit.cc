@@ -2,6 +2,7 @@
 
 #include "snow/AngleOfRepose.h"
 
+#include <openvdb/tools/Dense.h>
 #include <openvdb/tools/LevelSetTracker.h>
 #include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/Interpolation.h>
@@ -12,6 +13,9 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cstdint>
+#include <functional>
+#include <tuple>
 #include <queue>
 #include <cmath>
 #include <cstdlib>
@@ -132,6 +136,14 @@ double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, con
     return plan.added;
 }
 
+DrapedLayer::Window::Window(const openvdb::FloatGrid& grid, const Box& box) : mBox(box), mValues(box.size())
+{
+    // Layout ZYX (z fastest) is Box::at's.
+    openvdb::tools::Dense<float, openvdb::tools::LayoutZYX> dense(
+        openvdb::CoordBBox(box.lo, box.lo + box.dim - openvdb::Coord(1)), mValues.data());
+    openvdb::tools::copyToDense(grid, dense);
+}
+
 DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::FloatGrid& solid,
                          const openvdb::Vec3d& surfacePoint, double widest, double angleOfRepose, double maxHeight)
     : mSurface(surface), mSolid(solid), mDx(surface.voxelSize()[0]), mBand(surface.background()),
@@ -146,8 +158,17 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     const float reach = mReach = float(mMaxHeight + kReinitReachVoxels * mDx);
     mSurfacePoint = surfacePoint;
     mWidest = widest;
-    auto phi = surface.getConstAccessor();
-    auto objects = solid.getConstAccessor();
+    // Every voxel the layer can touch has d < widest: the flood's, the Dijkstra's and the fast march's
+    // bookkeeping live in a dense block round x_s (two voxels more for the neighbours read), and phi_D
+    // and phi_S are read from copies of a block a few voxels wider (feet, gradients), where a sparse
+    // grid's accessors cost most of a layer's time.
+    mBox = Box(openvdb::Coord::floor((surfacePoint - openvdb::Vec3d(widest)) / mDx) - openvdb::Coord(2),
+               openvdb::Coord::floor((surfacePoint + openvdb::Vec3d(widest)) / mDx) + openvdb::Coord(3));
+    const Box window(mBox.lo - openvdb::Coord(kWindowMargin), mBox.lo + mBox.dim + openvdb::Coord(kWindowMargin - 1));
+    mPhi = Window(surface, window);
+    mObjects = Window(solid, window);
+    auto phi = mPhi.reader(surface);
+    auto objects = mObjects.reader(solid);
     auto gradient = [](auto& acc, const openvdb::Coord& ijk) {  // central differences, in voxels
         return openvdb::Vec3d(acc.getValue(ijk.offsetBy(1, 0, 0)) - acc.getValue(ijk.offsetBy(-1, 0, 0)),
                               acc.getValue(ijk.offsetBy(0, 1, 0)) - acc.getValue(ijk.offsetBy(0, -1, 0)),
@@ -158,7 +179,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // of an earlier layer, say) tilted with every step of it, and neighbouring voxels were lowered by
     // amounts a voxel apart, which the next layer's slopes read again.
     struct Foot { double distance, stable, slack; };
-    auto footOf = [&](const openvdb::Coord& ijk, float old) {
+    auto footOf = [&](auto& phi, const openvdb::Coord& ijk, float old) {
         const openvdb::Vec3d g = gradient(phi, ijk);
         const double len = g.length();
         if (len < 1e-9) return Foot{1e30, 0.0, 0.0};
@@ -181,61 +202,133 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
     auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
 
+    enum : std::uint8_t { kQueued = 1, kNear = 2, kCandidate = 4 };
+    std::vector<std::uint8_t> state(mBox.size(), 0);
+
     // The free voxels near the surface joined to x_s through such voxels (never through the air, so
-    // never to another surface across a gap).
-    openvdb::MaskGrid seenGrid(false), nearGrid(false);
-    auto seen = seenGrid.getAccessor();
-    auto nearSurface = nearGrid.getAccessor();
-    std::vector<openvdb::Coord> frontier, rims;  // rims: voxels near the surface whose foot is past the limit
+    // never to another surface across a gap), breadth first. A voxel is queued once (the order of
+    // first visits is what fixes the order of the sums in measure()).
+    std::vector<openvdb::Coord> frontier, near;
+    std::vector<float> nearOld;
     const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
-    for (int i = 0; i < 8; ++i) frontier.push_back(base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1));
+    for (int i = 0; i < 8; ++i) {
+        const openvdb::Coord ijk = base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1);
+        std::uint8_t& s = state[mBox.at(ijk)];
+        if (!(s & kQueued)) s |= kQueued, frontier.push_back(ijk);
+    }
     for (std::size_t next = 0; next < frontier.size(); ++next) {
         const openvdb::Coord ijk = frontier[next];
-        if (seen.isValueOn(ijk)) continue;
-        seen.setValueOn(ijk);
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
+        if (d >= widest) continue;
         const float old = phi.getValue(ijk);
-        if (d >= widest || old < -reach || old > reach || objectAt(ijk)) continue;
-        nearSurface.setValueOn(ijk);
-        const Foot foot = footOf(ijk, old);
-        if (foot.stable > 0.0) mVoxels.push_back({ijk, old, float(foot.distance), float(foot.stable), float(foot.slack)});
-        else rims.push_back(ijk);
+        if (old < -reach || old > reach || objectAt(ijk)) continue;
+        state[mBox.at(ijk)] |= kNear;
+        near.push_back(ijk);
+        nearOld.push_back(old);
         for (int axis = 0; axis < 3; ++axis) {
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
-                if (!seen.isValueOn(n)) frontier.push_back(n);
+                // Outside the box d >= widest: such a voxel would stop there anyway.
+                if (!mBox.contains(n)) continue;
+                std::uint8_t& s = state[mBox.at(n)];
+                if (!(s & kQueued)) s |= kQueued, frontier.push_back(n);
             }
         }
     }
+    // The feet, in parallel (each voxel's is its own; the order of mVoxels stays the flood's).
+    std::vector<Foot> feet(near.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, near.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
+        auto acc = mPhi.reader(surface);
+        for (std::size_t i = r.begin(); i != r.end(); ++i) feet[i] = footOf(acc, near[i], nearOld[i]);
+    });
+    std::vector<openvdb::Coord> rims;  // voxels near the surface whose foot is past the limit
+    for (std::size_t i = 0; i < near.size(); ++i) {
+        const Foot& foot = feet[i];
+        if (foot.stable > 0.0) mVoxels.push_back({near[i], nearOld[i], float(foot.distance), float(foot.stable), float(foot.slack)});
+        else rims.push_back(near[i]);
+    }
+
     // The objects' voxels under the new snow, so phi_D stays a distance through the old surface (left
     // as they were, the object's skin stayed near zero under the snow, and OpenVDB's volume measure
     // counted it as surface): those within the reach whose nearest face (read off phi_S) lies against
     // a free voxel of the layer. The voxels of a wall nearer its other face keep their values: the
-    // layer never comes out on that face.
-    openvdb::MaskGrid candidates(nearGrid);
-    openvdb::tools::dilateActiveValues(candidates.tree(), int(std::ceil(reach / mDx)),
-                                       openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-    for (auto it = candidates.cbeginValueOn(); it; ++it) {
-        const openvdb::Coord ijk = it.getCoord();
-        const float old = phi.getValue(ijk);
-        const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
-        if (!objectAt(ijk) || old < -reach || d >= widest) continue;
-        const openvdb::Vec3d outward = gradient(objects, ijk);
-        if (outward.length() < 1e-9) continue;
-        const openvdb::Vec3d n = outward / outward.length();
-        const double depth = -double(objects.getValue(ijk)) / mDx;
-        bool under = false;  // the first free voxel past the nearest face, along the normal, is the layer's
-        for (double past = 0.5; past <= 2.0 && !under; past += 0.5) {
-            const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
-            if (objectAt(q)) continue;
-            under = nearSurface.isValueOn(q);
-            break;
+    // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
+    // directions, a box dilation done axis by axis) of a free voxel of the layer.
+    const int grow = int(std::ceil(reach / mDx));
+    {
+        std::vector<std::uint8_t> line;
+        for (int axis = 0; axis < 3; ++axis) {
+            const std::uint8_t from = axis == 0 ? kNear : kCandidate;
+            const int n = mBox.dim[axis];
+            line.resize(std::size_t(n));
+            const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+            openvdb::Coord ijk;
+            for (ijk[a1] = mBox.lo[a1]; ijk[a1] < mBox.lo[a1] + mBox.dim[a1]; ++ijk[a1]) {
+                for (ijk[a2] = mBox.lo[a2]; ijk[a2] < mBox.lo[a2] + mBox.dim[a2]; ++ijk[a2]) {
+                    for (int t = 0; t < n; ++t) {
+                        ijk[axis] = mBox.lo[axis] + t;
+                        line[std::size_t(t)] = (state[mBox.at(ijk)] & from) ? 1 : 0;
+                    }
+                    int last = -1 - grow;  // the last marked voxel before t + grow
+                    for (int t = 0, ahead = 0; t < n; ++t) {
+                        for (; ahead < n && ahead <= t + grow; ++ahead) if (line[std::size_t(ahead)]) last = ahead;
+                        // A mark within [t - grow, t + grow]: the latest one up to t + grow is enough.
+                        ijk[axis] = mBox.lo[axis] + t;
+                        if (last >= t - grow) state[mBox.at(ijk)] |= kCandidate;
+                        else state[mBox.at(ijk)] &= std::uint8_t(~kCandidate);
+                    }
+                }
+            }
         }
-        if (!under) continue;
-        const Foot foot = footOf(ijk, old);
-        if (foot.stable > 0.0) mVoxels.push_back({ijk, old, float(foot.distance), float(foot.stable), float(foot.slack)});
     }
+    // Tested in parallel by slabs of the box, then put in the sparse tree's order (that of the
+    // dilated mask this replaced), so the sums over mVoxels come out as they did.
+    struct Under { openvdb::Coord ijk; float old; Foot foot; };
+    std::vector<std::vector<Under>> slabs(std::size_t(mBox.dim[0]));
+    tbb::parallel_for(tbb::blocked_range<int>(0, mBox.dim[0], 1), [&](const tbb::blocked_range<int>& r) {
+        auto phiAcc = mPhi.reader(surface);
+        auto obj = mObjects.reader(solid);
+        auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
+        openvdb::Coord ijk;
+        for (int x = r.begin(); x != r.end(); ++x) {
+            ijk[0] = mBox.lo[0] + x;
+            for (ijk[1] = mBox.lo[1]; ijk[1] < mBox.lo[1] + mBox.dim[1]; ++ijk[1]) {
+                for (ijk[2] = mBox.lo[2]; ijk[2] < mBox.lo[2] + mBox.dim[2]; ++ijk[2]) {
+                    if (!(state[mBox.at(ijk)] & kCandidate)) continue;
+                    const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
+                    if (d >= widest || !isObject(ijk)) continue;
+                    const float old = phiAcc.getValue(ijk);
+                    if (old < -reach) continue;
+                    const openvdb::Vec3d outward = gradient(obj, ijk);
+                    if (outward.length() < 1e-9) continue;
+                    const openvdb::Vec3d n = outward / outward.length();
+                    const double depth = -double(obj.getValue(ijk)) / mDx;
+                    bool under = false;  // the first free voxel past the nearest face, along the normal, is the layer's
+                    for (double past = 0.5; past <= 2.0 && !under; past += 0.5) {
+                        const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
+                        if (isObject(q)) continue;
+                        under = mBox.contains(q) && (state[mBox.at(q)] & kNear);
+                        break;
+                    }
+                    if (!under) continue;
+                    const Foot foot = footOf(phiAcc, ijk, old);
+                    if (foot.stable > 0.0) slabs[std::size_t(x)].push_back({ijk, old, foot});
+                }
+            }
+        }
+    });
+    std::vector<Under> under;
+    for (const auto& slab : slabs) under.insert(under.end(), slab.begin(), slab.end());
+    auto treeOrder = [](const openvdb::Coord& c) {  // root (4096), internal (128, 8) and leaf offsets
+        auto part = [&](int shift, int bits) {
+            const int m = (1 << bits) - 1;
+            return (((c[0] >> shift) & m) << (2 * bits)) | (((c[1] >> shift) & m) << bits) | ((c[2] >> shift) & m);
+        };
+        return std::make_tuple(c[0] >> 12, c[1] >> 12, c[2] >> 12, part(7, 5), part(3, 4), part(0, 3));
+    };
+    std::sort(under.begin(), under.end(), [&](const Under& a, const Under& b) { return treeOrder(a.ijk) < treeOrder(b.ijk); });
+    for (const Under& u : under) mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});
     taperAtRims(rims);
 }
 
@@ -248,47 +341,75 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // steepens: at a ground's edge, layer on layer, the snow stood in a vertical wall flush with the
     // edge (16% of a flat slab's snow surface past the limit); and on a face just inside the limit a
     // layer may only thicken as slowly as the little slope left there lets it.
-    openvdb::FloatGrid slackGrid(0.0f), heightGrid(std::numeric_limits<float>::max());
-    auto slack = slackGrid.getAccessor();
-    auto highest = heightGrid.getAccessor();
+    constexpr float kNone = std::numeric_limits<float>::max();
+    // Nodes: the layer's voxels, then the rims. Every node has d < widest, so its 26 neighbours lie in
+    // the box too and are found by a fixed offset into it.
+    std::vector<std::int32_t> node(mBox.size(), -1);
+    std::vector<std::size_t> where;
+    std::vector<float> slack, highest;
+    where.reserve(mVoxels.size() + rims.size());
+    slack.reserve(mVoxels.size() + rims.size());
     for (const Voxel& v : mVoxels) {
-        slack.setValue(v.ijk, v.slack);
-        highest.setValue(v.ijk, std::numeric_limits<float>::max());
+        node[mBox.at(v.ijk)] = std::int32_t(slack.size());
+        where.push_back(mBox.at(v.ijk));
+        slack.push_back(v.slack);
     }
-    NearestFirst queue;
+    highest.assign(slack.size(), kNone);
+    // Smallest first. The order among equal values is free: with steps >= 0 and rounding monotone,
+    // Dijkstra's values are the least over all paths whatever order ties are settled in.
+    using Entry = std::pair<float, std::int32_t>;
+    std::vector<Entry> initial;
+    initial.reserve(rims.size());
     for (const openvdb::Coord& ijk : rims) {
-        highest.setValue(ijk, 0.0f);
-        slack.setValueOn(ijk, 0.0f);
-        queue.emplace(0.0f, ijk);
+        node[mBox.at(ijk)] = std::int32_t(slack.size());
+        where.push_back(mBox.at(ijk));
+        initial.emplace_back(0.0f, std::int32_t(slack.size()));
+        slack.push_back(0.0f);
+        highest.push_back(0.0f);
     }
+    std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(std::greater<Entry>(), std::move(initial));
     const float dx = float(mDx);
-    while (!queue.empty()) {
-        const auto [h, ijk] = queue.top();
-        queue.pop();
-        if (h > highest.getValue(ijk)) continue;
-        const float here = slack.getValue(ijk);
-        for (int i = -1; i <= 1; ++i) {
-            for (int j = -1; j <= 1; ++j) {
-                for (int k = -1; k <= 1; ++k) {
-                    const openvdb::Coord n = ijk.offsetBy(i, j, k);
-                    if ((i == 0 && j == 0 && k == 0) || !highest.isValueOn(n)) continue;
-                    const float step = dx * float(std::sqrt(double(i * i + j * j + k * k)));
-                    const float next = h + step * 0.5f * (here + slack.getValue(n));
-                    if (next < highest.getValue(n)) {
-                        highest.setValue(n, next);
-                        queue.emplace(next, n);
-                    }
-                }
+    float steps[26];
+    std::ptrdiff_t offsets[26];
+    int count = 0;
+    const std::ptrdiff_t sy = mBox.dim[2], sx = std::ptrdiff_t(mBox.dim[1]) * mBox.dim[2];
+    for (int i = -1; i <= 1; ++i) {
+        for (int j = -1; j <= 1; ++j) {
+            for (int k = -1; k <= 1; ++k) {
+                if (i == 0 && j == 0 && k == 0) continue;
+                steps[count] = dx * float(std::sqrt(double(i * i + j * j + k * k)));
+                offsets[count++] = i * sx + j * sy + k;
             }
         }
     }
-    for (Voxel& v : mVoxels) v.rim = highest.getValue(v.ijk);
+    // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
+    // height of at most maxHeight()): the search stops there, a few voxels from the rims, leaving the
+    // voxels further in above it.
+    while (!queue.empty()) {
+        const auto [h, self] = queue.top();
+        queue.pop();
+        if (double(h) > mMaxHeight) break;
+        if (h > highest[std::size_t(self)]) continue;
+        const float here = slack[std::size_t(self)];
+        const std::size_t at = where[std::size_t(self)];
+        for (int k = 0; k < 26; ++k) {
+            const std::int32_t other = node[std::size_t(std::ptrdiff_t(at) + offsets[k])];
+            if (other < 0) continue;
+            const float next = h + steps[k] * 0.5f * (here + slack[std::size_t(other)]);
+            if (next < highest[std::size_t(other)]) {
+                highest[std::size_t(other)] = next;
+                if (double(next) <= mMaxHeight) queue.emplace(next, other);
+            }
+        }
+    }
+    for (std::size_t i = 0; i < mVoxels.size(); ++i) mVoxels[i].rim = highest[i];
 }
 
 template<typename Body>
 void DrapedLayer::forEachLowered(double radius, double alpha, double height, Body&& body) const
 {
     const ShapeFunction unit{radius, 1.0, alpha};
+    height = std::min(height, mMaxHeight);  // taperAtRims() leaves rim values past it inexact
     for (const Voxel& v : mVoxels) {
         if (double(v.distance) >= radius) continue;
         const double lowered = double(v.old) - std::min({height, double(v.stable) * radius, double(v.rim)}) * unit(v.distance);
@@ -305,19 +426,44 @@ double DrapedLayer::measure(double radius, double alpha, double height) const
     return added * mDx * mDx * mDx;
 }
 
-void DrapedLayer::marchAirAbove(DepositPlan& plan, openvdb::FloatGrid& lowered) const
+void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
 {
     // Fast marching (|grad phi| = 1, first-order upwind updates) outwards from the lowered voxels
     // through the free voxels past the reach, as far as the band: what was left alone there would
     // have jumped by the layer's height just above the new surface, and where layers piled up past the
     // band's width the band had no voxels above the snow at all (OpenVDB's volume measure, which
     // weighs the gradient at the crossing, then counted two or three times the snow).
-    auto phi = mSurface.getConstAccessor();
-    auto objects = mSolid.getConstAccessor();
-    auto written = lowered.getAccessor();
-    auto value = [&](const openvdb::Coord& ijk) { return written.isValueOn(ijk) ? written.getValue(ijk) : phi.getValue(ijk); };
+    auto phi = mPhi.reader(mSurface);
+    auto objects = mObjects.reader(mSolid);
+    auto value = [&](const openvdb::Coord& ijk) {
+        if (mBox.contains(ijk)) {
+            const std::size_t i = mBox.at(ijk);
+            if (written.on[i]) return written.value[i];
+        }
+        return phi.getValue(ijk);
+    };
+    // Where the march may go: free air past the reach, inside the widest radius (every such voxel lies
+    // in the box).
+    auto open = [&](const openvdb::Coord& n, float& old) {
+        if ((n.asVec3d() * mDx - mSurfacePoint).length() >= mWidest) return false;
+        old = phi.getValue(n);
+        return old > mReach && objects.getValue(n) > 0.0f;
+    };
+    // Only the lowered voxels next to such air start the march: the others, deep in the layer, are
+    // never updated and update nothing (queued, they cost a heap's push and pop each).
     NearestFirst queue;
-    for (const auto& [ijk, v] : plan.writes) queue.emplace(v, ijk);
+    for (const auto& [ijk, v] : plan.writes) {
+        bool edge = false;
+        for (int axis = 0; axis < 3 && !edge; ++axis) {
+            for (int side = -1; side <= 1 && !edge; side += 2) {
+                openvdb::Coord n = ijk;
+                n[axis] += side;
+                float old;
+                edge = open(n, old);
+            }
+        }
+        if (edge) queue.emplace(v, ijk);
+    }
     const float band = 0.999f * mBand;
     std::vector<openvdb::Coord> air;
     while (!queue.empty()) {
@@ -328,8 +474,8 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, openvdb::FloatGrid& lowered) 
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
-                const float old = phi.getValue(n);
-                if (old <= mReach || objects.getValue(n) <= 0.0f || (n.asVec3d() * mDx - mSurfacePoint).length() >= mWidest) continue;
+                float old;
+                if (!open(n, old)) continue;
                 double upwind[3];
                 for (int a = 0; a < 3; ++a) {
                     openvdb::Coord lo = n, hi = n;
@@ -341,27 +487,30 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, openvdb::FloatGrid& lowered) 
                     upwind[a] = std::max(std::min(value(lo), value(hi)), 0.0f);
                 }
                 const float u = float(eikonalUpdate(upwind, mDx));
-                if (u >= std::min(value(n), band)) continue;
-                if (!written.isValueOn(n)) air.push_back(n);
-                written.setValue(n, u);
+                const std::size_t i = mBox.at(n);
+                if (u >= std::min(written.on[i] ? written.value[i] : old, band)) continue;
+                if (!written.on[i]) air.push_back(n);
+                written.on[i] = 1;
+                written.value[i] = u;
                 queue.emplace(u, n);
             }
         }
     }
-    for (const openvdb::Coord& ijk : air) plan.writes.emplace_back(ijk, written.getValue(ijk));
+    for (const openvdb::Coord& ijk : air) plan.writes.emplace_back(ijk, written.value[mBox.at(ijk)]);
 }
 
 DepositPlan DrapedLayer::plan(double radius, double alpha, double height) const
 {
     DepositPlan plan;
-    openvdb::FloatGrid lowered(mBand);
-    auto written = lowered.getAccessor();
+    Written written{std::vector<float>(mBox.size()), std::vector<std::uint8_t>(mBox.size(), 0)};
     forEachLowered(radius, alpha, height, [&](const Voxel& v, float updated) {
         plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
         plan.writes.emplace_back(v.ijk, updated);
-        written.setValue(v.ijk, updated);
+        const std::size_t i = mBox.at(v.ijk);
+        written.on[i] = 1;
+        written.value[i] = updated;
     });
-    marchAirAbove(plan, lowered);
+    marchAirAbove(plan, written);
     plan.added *= mDx * mDx * mDx;
     return plan;
 }

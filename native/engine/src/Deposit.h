@@ -9,6 +9,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <cstdint>
 #include <utility>
 #include <vector>
 
@@ -86,15 +87,68 @@ private:
         float slack;     ///< tan of the slope the limit leaves at its foot (less kRimMarginDeg)
         float rim = 0.0f;  ///< the highest layer its way from a rim allows (taperAtRims)
     };
+    /// The block of voxels round x_s holding every voxel with d < widest (and two more): dense
+    /// bookkeeping for the flood, the rim taper and the fast march.
+    struct Box
+    {
+        Box() = default;
+        Box(const openvdb::Coord& min, const openvdb::Coord& max) : lo(min), dim(max - min + openvdb::Coord(1)) {}
+        bool contains(const openvdb::Coord& ijk) const
+        {
+            return unsigned(ijk[0] - lo[0]) < unsigned(dim[0]) && unsigned(ijk[1] - lo[1]) < unsigned(dim[1]) &&
+                   unsigned(ijk[2] - lo[2]) < unsigned(dim[2]);
+        }
+        std::size_t at(const openvdb::Coord& ijk) const
+        {
+            return (std::size_t(ijk[0] - lo[0]) * std::size_t(dim[1]) + std::size_t(ijk[1] - lo[1])) * std::size_t(dim[2]) +
+                   std::size_t(ijk[2] - lo[2]);
+        }
+        std::size_t size() const { return std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]); }
+        openvdb::Coord lo, dim{0, 0, 0};
+    };
+    /// A grid's values over a box, copied once: a layer reads each voxel near the surface dozens of
+    /// times. Read through reader(), which falls back on the grid outside the box.
+    class Window
+    {
+    public:
+        Window() = default;
+        Window(const openvdb::FloatGrid& grid, const Box& box);
+        /// What BoxSampler and the gradients read: getValue() of the copy, else of the grid.
+        struct Reader
+        {
+            using ValueType = float;
+            const Window* window;
+            openvdb::FloatGrid::ConstAccessor grid;
+            float getValue(const openvdb::Coord& ijk) const
+            {
+                return window->mBox.contains(ijk) ? window->mValues[window->mBox.at(ijk)] : grid.getValue(ijk);
+            }
+        };
+        Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }
+
+    private:
+        Box mBox;
+        std::vector<float> mValues;
+    };
+    /// How many voxels wider than the box the windows are (the feet lie within a layer's reach).
+    static constexpr int kWindowMargin = 4;
+    /// plan()'s new values over the box.
+    struct Written
+    {
+        std::vector<float> value;
+        std::vector<std::uint8_t> on;
+    };
     /// How far inside the limit slope (degrees) a layer may rise.
     static constexpr double kRimMarginDeg = 5.0;
     void taperAtRims(const std::vector<openvdb::Coord>& rims);
     template<typename Body> void forEachLowered(double radius, double alpha, double height, Body&& body) const;
-    void marchAirAbove(DepositPlan& plan, openvdb::FloatGrid& lowered) const;
+    void marchAirAbove(DepositPlan& plan, Written& written) const;
 
     const openvdb::FloatGrid& mSurface;
     const openvdb::FloatGrid& mSolid;
     std::vector<Voxel> mVoxels;  ///< near the zero crossing: lowered
+    Box mBox;
+    Window mPhi, mObjects;  ///< phi_D and phi_S over mBox and kWindowMargin voxels more
     openvdb::Vec3d mSurfacePoint;
     double mWidest = 0.0;
     float mReach = 0.0f;

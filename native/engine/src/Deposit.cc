@@ -256,31 +256,27 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
     // directions, a box dilation done axis by axis) of a free voxel of the layer.
     const int grow = int(std::ceil(reach / mDx));
-    {
-        std::vector<std::uint8_t> line;
-        for (int axis = 0; axis < 3; ++axis) {
-            const std::uint8_t from = axis == 0 ? kNear : kCandidate;
-            const int n = mBox.dim[axis];
-            line.resize(std::size_t(n));
-            const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
-            openvdb::Coord ijk;
-            for (ijk[a1] = mBox.lo[a1]; ijk[a1] < mBox.lo[a1] + mBox.dim[a1]; ++ijk[a1]) {
-                for (ijk[a2] = mBox.lo[a2]; ijk[a2] < mBox.lo[a2] + mBox.dim[a2]; ++ijk[a2]) {
-                    for (int t = 0; t < n; ++t) {
-                        ijk[axis] = mBox.lo[axis] + t;
-                        line[std::size_t(t)] = (state[mBox.at(ijk)] & from) ? 1 : 0;
-                    }
-                    int last = -1 - grow;  // the last marked voxel before t + grow
+    const std::size_t strides[3] = {std::size_t(mBox.dim[1]) * std::size_t(mBox.dim[2]), std::size_t(mBox.dim[2]), 1};
+    for (int axis = 0; axis < 3; ++axis) {
+        const std::uint8_t from = axis == 0 ? kNear : kCandidate;
+        const int n = mBox.dim[axis], a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+        const std::size_t step = strides[axis];
+        // Line by line (each its own: in parallel), a window of 2 grow + 1 voxels along the axis.
+        tbb::parallel_for(tbb::blocked_range<int>(0, mBox.dim[a1], 4), [&](const tbb::blocked_range<int>& r) {
+            std::vector<std::uint8_t> line(static_cast<std::size_t>(n));
+            for (int u = r.begin(); u != r.end(); ++u) {
+                for (int v = 0; v < mBox.dim[a2]; ++v) {
+                    const std::size_t first = std::size_t(u) * strides[a1] + std::size_t(v) * strides[a2];
+                    for (int t = 0; t < n; ++t) line[std::size_t(t)] = state[first + std::size_t(t) * step] & from;
+                    int last = -1 - grow;  // the last marked voxel up to t + grow
                     for (int t = 0, ahead = 0; t < n; ++t) {
                         for (; ahead < n && ahead <= t + grow; ++ahead) if (line[std::size_t(ahead)]) last = ahead;
-                        // A mark within [t - grow, t + grow]: the latest one up to t + grow is enough.
-                        ijk[axis] = mBox.lo[axis] + t;
-                        if (last >= t - grow) state[mBox.at(ijk)] |= kCandidate;
-                        else state[mBox.at(ijk)] &= std::uint8_t(~kCandidate);
+                        std::uint8_t& s = state[first + std::size_t(t) * step];
+                        s = last >= t - grow ? std::uint8_t(s | kCandidate) : std::uint8_t(s & ~kCandidate);
                     }
                 }
             }
-        }
+        });
     }
     // Tested in parallel by slabs of the box, then put in the sparse tree's order (that of the
     // dilated mask this replaced), so the sums over mVoxels come out as they did.
@@ -327,8 +323,14 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         };
         return std::make_tuple(c[0] >> 12, c[1] >> 12, c[2] >> 12, part(7, 5), part(3, 4), part(0, 3));
     };
-    std::sort(under.begin(), under.end(), [&](const Under& a, const Under& b) { return treeOrder(a.ijk) < treeOrder(b.ijk); });
-    for (const Under& u : under) mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});
+    std::vector<std::pair<decltype(treeOrder(openvdb::Coord())), std::size_t>> order;
+    order.reserve(under.size());
+    for (std::size_t i = 0; i < under.size(); ++i) order.emplace_back(treeOrder(under[i].ijk), i);
+    std::sort(order.begin(), order.end());
+    for (const auto& [key, i] : order) {
+        const Under& u = under[i];
+        mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});
+    }
     taperAtRims(rims);
 }
 
@@ -342,30 +344,27 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // edge (16% of a flat slab's snow surface past the limit); and on a face just inside the limit a
     // layer may only thicken as slowly as the little slope left there lets it.
     constexpr float kNone = std::numeric_limits<float>::max();
-    // Nodes: the layer's voxels, then the rims. Every node has d < widest, so its 26 neighbours lie in
-    // the box too and are found by a fixed offset into it.
-    std::vector<std::int32_t> node(mBox.size(), -1);
-    std::vector<std::size_t> where;
-    std::vector<float> slack, highest;
-    where.reserve(mVoxels.size() + rims.size());
-    slack.reserve(mVoxels.size() + rims.size());
-    for (const Voxel& v : mVoxels) {
-        node[mBox.at(v.ijk)] = std::int32_t(slack.size());
-        where.push_back(mBox.at(v.ijk));
-        slack.push_back(v.slack);
-    }
-    highest.assign(slack.size(), kNone);
+    // The search's state by box voxel (highest < 0: no node there), so a voxel's 26 neighbours are
+    // found by fixed offsets and lie in a few cache lines. Every node has d < widest, so its
+    // neighbours lie in the box too.
+    struct Cell
+    {
+        float highest;
+        float slack;
+    };
+    // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
+    // nothing below waits on TBB, so no other layer runs on this thread in between.
+    thread_local std::vector<Cell> cells;
+    cells.assign(mBox.size(), Cell{-1.0f, 0.0f});
+    for (const Voxel& v : mVoxels) cells[mBox.at(v.ijk)] = Cell{kNone, v.slack};
     // Smallest first. The order among equal values is free: with steps >= 0 and rounding monotone,
     // Dijkstra's values are the least over all paths whatever order ties are settled in.
-    using Entry = std::pair<float, std::int32_t>;
+    using Entry = std::pair<float, std::size_t>;
     std::vector<Entry> initial;
     initial.reserve(rims.size());
     for (const openvdb::Coord& ijk : rims) {
-        node[mBox.at(ijk)] = std::int32_t(slack.size());
-        where.push_back(mBox.at(ijk));
-        initial.emplace_back(0.0f, std::int32_t(slack.size()));
-        slack.push_back(0.0f);
-        highest.push_back(0.0f);
+        cells[mBox.at(ijk)] = Cell{0.0f, 0.0f};
+        initial.emplace_back(0.0f, mBox.at(ijk));
     }
     std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(std::greater<Entry>(), std::move(initial));
     const float dx = float(mDx);
@@ -383,26 +382,25 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         }
     }
     // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
-    // height of at most maxHeight()): the search stops there, a few voxels from the rims, leaving the
-    // voxels further in above it.
+    // height of at most maxHeight()): the search stops there, leaving the voxels further in above it.
     while (!queue.empty()) {
-        const auto [h, self] = queue.top();
+        const auto [h, at] = queue.top();
         queue.pop();
         if (double(h) > mMaxHeight) break;
-        if (h > highest[std::size_t(self)]) continue;
-        const float here = slack[std::size_t(self)];
-        const std::size_t at = where[std::size_t(self)];
+        const Cell self = cells[at];
+        if (h > self.highest) continue;
         for (int k = 0; k < 26; ++k) {
-            const std::int32_t other = node[std::size_t(std::ptrdiff_t(at) + offsets[k])];
-            if (other < 0) continue;
-            const float next = h + steps[k] * 0.5f * (here + slack[std::size_t(other)]);
-            if (next < highest[std::size_t(other)]) {
-                highest[std::size_t(other)] = next;
-                if (double(next) <= mMaxHeight) queue.emplace(next, other);
+            const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
+            Cell& other = cells[n];
+            if (other.highest < 0.0f) continue;
+            const float next = h + steps[k] * 0.5f * (self.slack + other.slack);
+            if (next < other.highest) {
+                other.highest = next;
+                if (double(next) <= mMaxHeight) queue.emplace(next, n);
             }
         }
     }
-    for (std::size_t i = 0; i < mVoxels.size(); ++i) mVoxels[i].rim = highest[i];
+    for (Voxel& v : mVoxels) v.rim = cells[mBox.at(v.ijk)].highest;
 }
 
 template<typename Body>

@@ -3,6 +3,7 @@
 //
 //   BM_ApplyDeposit        one stable deposit on level ground (applyDeposit)
 //   BM_ReinitializeChanged the masked re-initialization after a full buffer of 128 deposits
+//   BM_DrapedLayer         one draped layer (DrapedLayer: built, a height fit's measures, its plan)
 //   BM_ClosestPoint        a closest-point projection from near a sphere's surface
 //   BM_FallUntilContact    a wind package's fall, per step
 //   BM_TracePackage        whole traces of packages dropped on level ground, per step
@@ -258,6 +259,32 @@ void BM_ReinitializeChanged(benchmark::State& state)
                                                       benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_ReinitializeChanged)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// One draped layer as drapeLayer() pays for it: the layer itself (the flood over the voxels near the
+/// surface, their feet, the objects' voxels under it, the rim taper), a dozen measures (a height fit)
+/// and the plan with its air march, kHoldMaxDomain package radii wide, on the ball at @a polar degrees
+/// from its top: level there, curved and near the limit's rim further down.
+void BM_DrapedLayer(benchmark::State& state, double polar)
+{
+    const openvdb::FloatGrid& ball = sphereGrid();
+    const double a = polar * M_PI / 180.0;
+    const Vec3d site(kSphereRadius * std::sin(a), 0.0, kSphereRadius * std::cos(a));
+    const double widest = kHoldMaxDomain * kRadius, aor = angleOfRepose(BuildupSettings().temperature);
+    double writes = 0.0;
+    for (auto _ : state) {
+        const DrapedLayer layer(ball, ball, site, widest, aor, kHoldDrapeVoxels * kVoxel);
+        double measured = 0.0;
+        for (int i = 1; i <= 12; ++i) measured += layer.measure(widest, 0.8, layer.maxHeight() * i / 12.0);
+        const DepositPlan plan = layer.plan(widest, 0.8, 0.5 * layer.maxHeight());
+        benchmark::DoNotOptimize(measured);
+        if (!(plan.added > 0.0)) state.SkipWithError("the layer added nothing");
+        writes += double(plan.writes.size());
+    }
+    state.counters["writes"] = benchmark::Counter(writes, benchmark::Counter::kAvgIterations);
+    state.counters["layers/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK_CAPTURE(BM_DrapedLayer, ball_top, 0.0)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_DrapedLayer, ball_side_50deg, 50.0)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // ---- 3. a closest-point projection -----------------------------------------------------------------------
 

@@ -82,6 +82,25 @@ inline double eikonalUpdate(double a[3], double dx)
     return (sum + std::sqrt(std::max(sum * sum - 3.0 * (squares - dx * dx), 0.0))) / 3.0;
 }
 
+/// BoxSampler::sample() of @a values at @a xyz (index space), the same arithmetic bit for bit, with
+/// @a values' getValue() inlined (through BoxSampler, a call each of the eight).
+template<typename ValuesT>
+inline float trilinear(const ValuesT& values, const openvdb::Vec3d& xyz)
+{
+    const openvdb::Coord ijk(int(std::floor(xyz[0])), int(std::floor(xyz[1])), int(std::floor(xyz[2])));
+    const openvdb::Vec3d uvw = xyz - ijk.asVec3d();
+    float v[2][2][2];
+    for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+            for (int c = 0; c < 2; ++c) v[a][b][c] = values.getValue(ijk.offsetBy(a, b, c));
+    auto lerp = [](float a, float b, double weight) {
+        const double temp = (b - a) * weight;
+        return float(a + float(temp));
+    };
+    return lerp(lerp(lerp(v[0][0][0], v[0][0][1], uvw[2]), lerp(v[0][1][0], v[0][1][1], uvw[2]), uvw[1]),
+                lerp(lerp(v[1][0][0], v[1][0][1], uvw[2]), lerp(v[1][1][0], v[1][1][1], uvw[2]), uvw[1]), uvw[0]);
+}
+
 /// A voxel and its value, smallest value first (ties by coordinate, so the order never depends on
 /// anything but the grid): the frontier of the layer's Dijkstra and fast-marching passes.
 struct LaterEntry
@@ -134,6 +153,11 @@ double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, con
     const DepositPlan plan = planDeposit(surface, shape);
     applyPlan(surface, changed, plan);
     return plan.added;
+}
+
+__attribute__((noinline)) float DrapedLayer::Window::Reader::outside(const openvdb::Coord& ijk) const
+{
+    return grid.getValue(ijk);
 }
 
 DrapedLayer::Window::Window(const openvdb::FloatGrid& grid, const Box& box) : mBox(box), mValues(box.size())
@@ -189,7 +213,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
             openvdb::Vec3d lo = foot, hi = foot;
             lo[axis] -= 1.0;
             hi[axis] += 1.0;
-            slope[axis] = openvdb::tools::BoxSampler::sample(phi, hi) - openvdb::tools::BoxSampler::sample(phi, lo);
+            slope[axis] = trilinear(phi, hi) - trilinear(phi, lo);
         }
         const double l = slope.length();
         if (l < 1e-9) return Foot{1e30, 0.0, 0.0};

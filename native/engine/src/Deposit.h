@@ -121,8 +121,9 @@ private:
             openvdb::FloatGrid::ConstAccessor grid;
             float getValue(const openvdb::Coord& ijk) const
             {
-                return window->mBox.contains(ijk) ? window->mValues[window->mBox.at(ijk)] : grid.getValue(ijk);
+                return window->mBox.contains(ijk) ? window->mValues[window->mBox.at(ijk)] : outside(ijk);
             }
+            float outside(const openvdb::Coord& ijk) const;  ///< out of line: keeps getValue() inlined
         };
         Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }
 

@@ -14,11 +14,11 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <functional>
 #include <tuple>
 #include <queue>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -100,6 +100,53 @@ inline float trilinear(const ValuesT& values, const openvdb::Vec3d& xyz)
     return lerp(lerp(lerp(v[0][0][0], v[0][0][1], uvw[2]), lerp(v[0][1][0], v[0][1][1], uvw[2]), uvw[1]),
                 lerp(lerp(v[1][0][0], v[1][0][1], uvw[2]), lerp(v[1][1][0], v[1][1][1], uvw[2]), uvw[1]), uvw[0]);
 }
+
+/// A monotone priority queue of voxels (a radix heap) by non-negative float key: each key pushed is at
+/// least the last one popped, as in a Dijkstra search with steps >= 0. Non-negative floats order as
+/// their bits do; a key goes to the bucket of the highest bit in which it differs from the last popped
+/// key, and a push or pop costs O(1) amortized instead of a binary heap's O(log n) cache misses.
+class RadixQueue
+{
+public:
+    bool empty() const { return mCount == 0; }
+    void push(float key, std::size_t value)
+    {
+        const std::uint32_t bits = toBits(key);
+        mBuckets[bucketOf(bits)].emplace_back(bits, value);
+        ++mCount;
+    }
+    /// The entry with the least key (any of them, when several share it).
+    std::pair<float, std::size_t> pop()
+    {
+        if (mBuckets[0].empty()) {
+            int i = 1;
+            while (mBuckets[i].empty()) ++i;
+            std::uint32_t least = std::numeric_limits<std::uint32_t>::max();
+            for (const auto& entry : mBuckets[i]) least = std::min(least, entry.first);
+            mLast = least;
+            for (const auto& entry : mBuckets[i]) mBuckets[bucketOf(entry.first)].push_back(entry);  // all lower
+            mBuckets[i].clear();
+        }
+        const auto [bits, value] = mBuckets[0].back();
+        mBuckets[0].pop_back();
+        --mCount;
+        float key;
+        std::memcpy(&key, &bits, sizeof key);
+        return {key, value};
+    }
+
+private:
+    static std::uint32_t toBits(float key)
+    {
+        std::uint32_t bits;
+        std::memcpy(&bits, &key, sizeof bits);
+        return bits;
+    }
+    int bucketOf(std::uint32_t bits) const { return bits == mLast ? 0 : 32 - __builtin_clz(bits ^ mLast); }
+    std::vector<std::pair<std::uint32_t, std::size_t>> mBuckets[33];
+    std::uint32_t mLast = 0;
+    std::size_t mCount = 0;
+};
 
 /// A voxel and its value, smallest value first (ties by coordinate, so the order never depends on
 /// anything but the grid): the frontier of the layer's Dijkstra and fast-marching passes.
@@ -383,14 +430,11 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     for (const Voxel& v : mVoxels) cells[mBox.at(v.ijk)] = Cell{kNone, v.slack};
     // Smallest first. The order among equal values is free: with steps >= 0 and rounding monotone,
     // Dijkstra's values are the least over all paths whatever order ties are settled in.
-    using Entry = std::pair<float, std::size_t>;
-    std::vector<Entry> initial;
-    initial.reserve(rims.size());
+    RadixQueue queue;
     for (const openvdb::Coord& ijk : rims) {
         cells[mBox.at(ijk)] = Cell{0.0f, 0.0f};
-        initial.emplace_back(0.0f, mBox.at(ijk));
+        queue.push(0.0f, mBox.at(ijk));
     }
-    std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(std::greater<Entry>(), std::move(initial));
     const float dx = float(mDx);
     float steps[26];
     std::ptrdiff_t offsets[26];
@@ -408,8 +452,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
     // height of at most maxHeight()): the search stops there, leaving the voxels further in above it.
     while (!queue.empty()) {
-        const auto [h, at] = queue.top();
-        queue.pop();
+        const auto [h, at] = queue.pop();
         if (double(h) > mMaxHeight) break;
         const Cell self = cells[at];
         if (h > self.highest) continue;
@@ -420,7 +463,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
             const float next = h + steps[k] * 0.5f * (self.slack + other.slack);
             if (next < other.highest) {
                 other.highest = next;
-                if (double(next) <= mMaxHeight) queue.emplace(next, n);
+                if (double(next) <= mMaxHeight) queue.push(next, n);
             }
         }
     }

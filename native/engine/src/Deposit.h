@@ -107,13 +107,14 @@ private:
         openvdb::Coord lo, dim{0, 0, 0};
     };
     /// A grid's values over a box, copied once: a layer reads each voxel near the surface dozens of
-    /// times. Read through reader(), which falls back on the grid outside the box.
+    /// times. Read through reader(), which falls back on the grid outside the box. The two a layer
+    /// keeps (phi_D, phi_S) take 8 bytes a voxel of the box: about 8 MB for a 0.4 m layer at 1 cm.
     class Window
     {
     public:
         Window() = default;
         Window(const openvdb::FloatGrid& grid, const Box& box);
-        /// What BoxSampler and the gradients read: getValue() of the copy, else of the grid.
+        /// What the feet's samples and gradients read: getValue() of the copy, else of the grid.
         struct Reader
         {
             using ValueType = float;

@@ -57,7 +57,11 @@ def _timed_modal():
     operators.SNOW_BUILDUP_OT_accumulate._end_modal = ended
 
 
+invoked_at = []
+
+
 def invoke():
+    invoked_at.append(time.perf_counter())
     window = bpy.context.window_manager.windows[0]
     area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
     region = next(r for r in area.regions if r.type == "WINDOW")
@@ -78,6 +82,8 @@ class Watch:
         self.name, self.then, self.esc_when = name, then, esc_when
         self.gaps, self.esc_at, self.frames_at_esc, self.job = [], None, None, bake_job.current()
         self.last = time.perf_counter()
+        self.invoked = invoked_at[-1] if invoked_at else None
+        self.first_frame = None  # when the main loop first saw frame 1 on disk
         modal_seconds.clear()
         modal_ended.clear()
 
@@ -85,6 +91,8 @@ class Watch:
         now = time.perf_counter()
         self.gaps.append(now - self.last)
         self.last = now
+        if self.first_frame is None and self.job.last_done >= 1:
+            self.first_frame = now
         if self.job.finished.is_set() and modal_ended:
             self.ended = modal_ended[-1]
             bpy.app.timers.register(guarded(lambda: self.then(self)), first_interval=0.2)
@@ -106,6 +114,8 @@ class Watch:
         result(f"{self.name}_median_gap_s", f"{gaps[len(gaps) // 2]:.3f}")
         result(f"{self.name}_gaps_over_0.25_s", sum(g > STALL_LIMIT for g in gaps))
         result(f"{self.name}_max_modal_s", f"{max(modal_seconds):.4f}")
+        if self.first_frame is not None and self.invoked is not None:  # reported, not held: a timing
+            result(f"{self.name}_invoke_to_first_frame_s", f"{self.first_frame - self.invoked:.3f}")
         expect(max(modal_seconds) <= STALL_LIMIT, f"{self.name}: modal() took {max(modal_seconds):.3f} s")
         expect(gaps[-1] <= GAP_LIMIT, f"{self.name}: the main loop stalled {gaps[-1]:.3f} s")
         if self.esc_at is not None:

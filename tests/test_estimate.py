@@ -73,6 +73,34 @@ def test_a_small_scene_is_timed_on_its_own_scan_conversion():
     assert est.large_reasons(0.0, 2**31) != []
 
 
+def test_a_bake_starts_from_the_estimates_own_scan_conversion(tmp_path, monkeypatch):
+    # A small scene's probe is the bake's own scan conversion: the bake starts from it (frame 0 takes no
+    # time to speak of) and bakes the same snow as one that converts the scene itself. A coarser probe
+    # keeps no grid.
+    meshes = plane_and_box(1.0, 0.3)
+    settings = sc.validate_settings({"voxel_size": 0.04, "radius": 0.05, "snowfall": 0.02, "frames": 2,
+                                     "seed": 3})
+    est = estimate.estimate_bake(meshes, settings)
+    assert est.solid is not None and est.probe_voxel_size == 0.04
+    surfaces = []
+    for name, given in (("reused", est), ("fresh", None)):
+        steps = []
+        with monkeypatch.context() as patched:
+            if given is not None:  # the scene is not converted again
+                patched.setattr(bake._core, "scan_convert", lambda *a, **k: pytest.fail("scan-converted again"))
+            bake.Bake(meshes, settings, str(tmp_path / name), digest="d", estimate=given,
+                      progress=steps.append).run(1, 2)
+        scan = next(p for p in steps if p.kind == "frame" and p.frame == 0)
+        print(f"{name}: frame 0 (the scan) {scan.seconds:.3f} s")
+        grids, _ = snowbuild.read_vdb(str(tmp_path / name / "snow_0002.vdb"))
+        surfaces.append(grids["surface"])
+    pts = np.random.default_rng(1).uniform([-0.5, -0.5, -0.05], [0.5, 0.5, 0.4], size=(20000, 3))
+    assert surfaces[0].active_voxel_count == surfaces[1].active_voxel_count
+    assert np.array_equal(surfaces[0].sample(pts), surfaces[1].sample(pts))
+    coarse = estimate.estimate_bake(plane_and_box(16.0, 3.0), dict(settings, voxel_size=0.05))
+    assert coarse.probe_voxel_size > 0.05 and coarse.solid is None
+
+
 def test_large_reasons_and_lines_carry_the_numbers():
     est = estimate.BakeEstimate(voxels=48_200_000, memory_bytes=int(2.5 * 2**30), scan_bytes=2**30,
                                 budget_bytes=8 << 30, packages=190_986, scan_seconds=42.0, frame_seconds=150.0,

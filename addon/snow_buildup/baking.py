@@ -5,6 +5,7 @@ Frame numbers: the bake's frame n (n frames of snowfall; 0 is the bare scene) is
 shows at scene frame Start - 1 + n, so with Start = 1 (the default) file number = scene frame.
 """
 
+import dataclasses
 import os
 import stat
 import tempfile
@@ -223,7 +224,8 @@ def estimate(scene, planned):
     except (ValueError, RuntimeError) as error:
         print(f"Snow: no estimate for scene '{scene.name}': {error}")
         return None
-    _estimates[scene.name] = (_compared_settings(planned.settings), result)
+    # The panel keeps the figures only: the probe's grid (result.solid) goes to the bake, and no further.
+    _estimates[scene.name] = (_compared_settings(planned.settings), dataclasses.replace(result, solid=None))
     return result
 
 

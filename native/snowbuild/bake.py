@@ -465,6 +465,9 @@ class Bake:
         and the bake waits for it while watching the interrupter: once canceled, the bake ends at once and
         the conversion, which writes nothing, is left to stop at its next check, dropping its grid. The
         thread is not a daemon: an interpreter that exits meanwhile waits the moment it takes."""
+        reused = self._estimate_scan()
+        if reused is not None:
+            return reused, self._no_stick()
         args = (self.meshes, self.settings["voxel_size"], self.half_width)
         if self.interrupter is None:
             return _core.scan_convert(*args), self._no_stick()
@@ -490,6 +493,17 @@ class Bake:
         if "error" in outcome:
             raise outcome["error"]
         return outcome["solid"], outcome["no_stick"]
+
+    def _estimate_scan(self) -> Any:
+        """The estimate's scan conversion of these meshes, where it was the bake's own (the same voxel size
+        and band: a probe of a small scene runs at the bake's resolution), else None. Converting the scene a
+        second time cost the demo scene 0.13 s of its first frame's 0.4 s."""
+        e = self.estimate
+        if e is None or e.solid is None or e.probe_voxel_size != self.settings["voxel_size"]:
+            return None
+        if e.solid.voxel_size != self.settings["voxel_size"] or abs(e.solid.half_width - self.half_width) > 1e-4:
+            return None
+        return e.solid
 
     def _no_stick(self) -> Any:
         """Where snow does not stick (faces of block objects, faces outside a face mask), or None. Made from

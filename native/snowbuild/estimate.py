@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Optional, Sequence
 
 from . import _core
@@ -64,6 +64,9 @@ class BakeEstimate:
     probe_voxel_size: Optional[float]  #: the probe's voxel size (= voxel_size: the bake's own scan)
     probe_seconds: float  #: what the probe itself took
     note: str = ""  #: why a figure is missing, or that the scan conversion will refuse
+    #: the probe's scan conversion when it was the bake's own (probe_voxel_size == voxel_size), for the bake
+    #: of these meshes to start from instead of converting them again; None otherwise
+    solid: Any = field(default=None, repr=False, compare=False)
 
     @property
     def over_budget(self) -> bool:
@@ -257,7 +260,7 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
                 f"refuse it; use a larger package radius or less snowfall")
     return BakeEstimate(voxels=int(voxels), memory_bytes=memory, packages=packages, scan_seconds=scan_seconds,
                         frame_seconds=frame_s, probe_voxel_size=dx * s, probe_seconds=time.perf_counter() - started,
-                        note=note, **common)
+                        note=note, solid=solid if s <= 1.0 else None, **common)
 
 
 def _frame_estimate(frame: Mapping[str, Any], settings: Mapping[str, Any], probe_settings: Mapping[str, Any],

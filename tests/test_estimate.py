@@ -101,6 +101,23 @@ def test_a_bake_starts_from_the_estimates_own_scan_conversion(tmp_path, monkeypa
     assert coarse.probe_voxel_size > 0.05 and coarse.solid is None
 
 
+def test_the_probe_sheds_snow_off_faces_that_hold_none(monkeypatch):
+    # The probe's frame, like the bake's, knows where snow may not stay (a block object's faces), at the
+    # probe's own voxel size (the engine refuses a mask of another); before, it let snow rest on them.
+    ground_v, ground_q = plane(16.0)
+    crate_v, crate_q = box((-1.5, -1.5, 0.0), (1.5, 1.5, 3.0))
+    meshes = [snowbuild.Mesh("ground", ground_v, None, ground_q),
+              snowbuild.Mesh("crate", crate_v, None, crate_q, sticks=[0] * len(crate_q))]
+    built = []
+    real = snowbuild._core.no_stick_mask
+    monkeypatch.setattr(snowbuild._core, "no_stick_mask",
+                        lambda m, dx, **k: built.append(dx) or real(m, dx, **k))
+    settings = sc.validate_settings({"voxel_size": 0.05, "radius": 0.05, "snowfall": 0.01, "frames": 4})
+    est = estimate.estimate_bake(meshes, settings)
+    assert est.probe_voxel_size > 0.05 and built == [est.probe_voxel_size]
+    assert est.packages > 0 and est.frame_seconds > 0
+
+
 def test_large_reasons_and_lines_carry_the_numbers():
     est = estimate.BakeEstimate(voxels=48_200_000, memory_bytes=int(2.5 * 2**30), scan_bytes=2**30,
                                 budget_bytes=8 << 30, packages=190_986, scan_seconds=42.0, frame_seconds=150.0,

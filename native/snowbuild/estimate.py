@@ -241,7 +241,7 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
     _warm_up(half_width, interrupter)
     solid, scan_s, s = _probe_scan(meshes, dx, half_width, s, interrupter)
     probe_settings = _probe_settings(settings, s, patch_area)
-    frame = _probe_frame(solid, probe_settings, interrupter, runs=2 if s > 1.0 else 1)
+    frame = _probe_frame(solid, probe_settings, interrupter, runs=2 if s > 1.0 else 1, meshes=meshes)
 
     probe_voxels_found = solid.active_voxel_count
     voxels = probe_voxels_found * s * s
@@ -329,11 +329,13 @@ def _along_line(fine: tuple[float, float], coarse: Optional[tuple[float, float]]
     return fine[1] + per_voxel * (voxels - fine[0])
 
 
-def _probe_frame(solid: Any, settings: Mapping[str, Any], interrupter: Optional[Any],
-                 runs: int) -> Mapping[str, Any]:
+def _probe_frame(solid: Any, settings: Mapping[str, Any], interrupter: Optional[Any], runs: int,
+                 meshes: Sequence[Any] = ()) -> Mapping[str, Any]:
     """The statistics of the quickest of ``runs`` probe frames (each snows on the one before): on a shared
     machine one short run can take twice as long as the next. (A probe at the bake's own voxel size runs
-    one: it is as long as the bake's frame.)"""
-    sim = _core.Simulation(solid, buildup_settings(settings))
+    one: it is as long as the bake's frame.) Snow sheds off the faces of ``meshes`` that hold none, as in
+    the bake: a block canopy's packages slide on to its edges instead of resting where they land."""
+    no_stick = _core.no_stick_mask(list(meshes), solid.voxel_size, interrupter=interrupter) if meshes else None
+    sim = _core.Simulation(solid, buildup_settings(settings), no_stick=no_stick)
     frames = [sim.run_frame(interrupter) for _ in range(runs)]
     return min(frames, key=lambda f: f["time_total"] / max(f["emitted"], 1))

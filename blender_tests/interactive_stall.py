@@ -37,6 +37,21 @@ GAP_LIMIT = 1.5
 ESC_LIMIT = 1.0
 modal_seconds = []
 modal_ended = []
+frame_evaluations = []  # seconds from frame_change_pre to frame_change_post: Blender evaluating a new frame
+_frame_change_started = []
+
+
+def _frame_pre(_scene, *_args):
+    _frame_change_started[:] = [time.perf_counter()]
+
+
+def _frame_post(_scene, *_args):
+    if _frame_change_started:
+        frame_evaluations.append(time.perf_counter() - _frame_change_started.pop())
+
+
+bpy.app.handlers.frame_change_pre.append(_frame_pre)
+bpy.app.handlers.frame_change_post.append(_frame_post)
 
 
 def _timed_modal():
@@ -86,6 +101,7 @@ class Watch:
         self.first_frame = None  # when the main loop first saw frame 1 on disk
         modal_seconds.clear()
         modal_ended.clear()
+        frame_evaluations.clear()
 
     def __call__(self):
         now = time.perf_counter()
@@ -114,6 +130,8 @@ class Watch:
         result(f"{self.name}_median_gap_s", f"{gaps[len(gaps) // 2]:.3f}")
         result(f"{self.name}_gaps_over_0.25_s", sum(g > STALL_LIMIT for g in gaps))
         result(f"{self.name}_max_modal_s", f"{max(modal_seconds):.4f}")
+        if frame_evaluations:  # the new frame's evaluation (volume load, re-mesh): reported, not held
+            result(f"{self.name}_max_frame_evaluation_s", f"{max(frame_evaluations):.3f}")
         if self.first_frame is not None and self.invoked is not None:  # reported, not held: a timing
             result(f"{self.name}_invoke_to_first_frame_s", f"{self.first_frame - self.invoked:.3f}")
         expect(max(modal_seconds) <= STALL_LIMIT, f"{self.name}: modal() took {max(modal_seconds):.3f} s")

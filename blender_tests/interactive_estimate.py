@@ -244,17 +244,18 @@ def step_small_confirmed():
 
     def started():
         job = bake_job.current()
-        expect(job is not None, "small: Return did not start the bake")
-        if job is None:
-            return finish()
+        if job is None:  # a bake this small (its scan conversion the estimate's own) can be over already
+            expect(baking.cache_info(bpy.context.scene).complete, "small: Return did not start the bake")
+            return later(lambda: small_done(None), 0.5)  # the modal's next ticks (0.1 s) end it
         wait_for_end(job, lambda: small_done(job))
     later(started, 0.2)
 
 
 def small_done(job):
     p = baking.props(bpy.context.scene)
-    result("small_outcome", job.outcome()[1])
-    expect(job.succeeded, f"small: {job.outcome()}")
+    if job is not None:
+        result("small_outcome", job.outcome()[1])
+        expect(job.succeeded, f"small: {job.outcome()}")
     expect(baking.cache_info(bpy.context.scene).complete, "small: the cache is not complete")
     expect(p.volume_object is not None and p.mesh_object is not None, "small: no Snow objects")
     finish()

@@ -10,7 +10,6 @@
 #include "snow/Error.h"
 #include "snow/Measure.h"
 #include "snow/SettingsSchema.h"
-#include "snow/ShapeFunction.h"
 
 #include <openvdb/tools/Prune.h>
 

@@ -186,7 +186,7 @@ def step_issue_confirmed():
         watch.last = now
         if percent is not None:
             watch.percents.append(percent)
-            watch.engine.append(job.interrupter.percent)
+            watch.engine.append(job.engine_percent())
             watch.fractions.append(job.fraction())
             watch.statuses.add(job.status())
         if time.perf_counter() - watch.start < SCAN_WATCH and not job.finished.is_set():

@@ -34,6 +34,14 @@ STALL_LIMIT = 0.25  # the add-on's own main-thread time for one event
 # scene while the bake takes both cores), and the viewport's anti-aliasing redraws 8 times after each new
 # frame; so this bound is looser than the add-on's own (STALL_LIMIT), but a frozen UI still fails it.
 GAP_LIMIT = 1.5
+# Half the main loop's passes during a whole bake end within this: the bake runs in a process of lower
+# priority (snowbuild.worker), so Blender's redraws take what they need. With the engine in a thread of
+# Blender's at the same priority, the median was 0.19-0.22 s (each software redraw slowed 3x).
+MEDIAN_LIMIT = 0.05
+# Passes over STALL_LIMIT during a bake: the engine pauses while Blender takes in each new frame (the pass
+# that shows one took 0.19-0.21 s in Xvfb with no bake at all, 0.24-0.31 s beside a running engine). One
+# such pass is let through for the machine's noise; with the engine in a thread there were 4-9.
+SLOW_PASSES_LIMIT = 1
 ESC_LIMIT = 1.0
 modal_seconds = []
 modal_ended = []
@@ -93,9 +101,10 @@ def press_esc():
 class Watch:
     """Ticks while a bake runs; ``esc_when(job)`` says when to press Esc; then(watch) runs after."""
 
-    def __init__(self, name, then, esc_when=None):
-        self.name, self.then, self.esc_when = name, then, esc_when
+    def __init__(self, name, then, esc_when=None, hold_median=False):
+        self.name, self.then, self.esc_when, self.hold_median = name, then, esc_when, hold_median
         self.gaps, self.esc_at, self.frames_at_esc, self.job = [], None, None, bake_job.current()
+        self.final_gap = None  # the pass that ended the bake: the finished snow shown at full resolution
         self.last = time.perf_counter()
         self.invoked = invoked_at[-1] if invoked_at else None
         self.first_frame = None  # when the main loop first saw frame 1 on disk
@@ -105,14 +114,15 @@ class Watch:
 
     def __call__(self):
         now = time.perf_counter()
-        self.gaps.append(now - self.last)
-        self.last = now
+        gap, self.last = now - self.last, now
         if self.first_frame is None and self.job.last_done >= 1:
             self.first_frame = now
         if self.job.finished.is_set() and modal_ended:
+            self.final_gap = gap
             self.ended = modal_ended[-1]
             bpy.app.timers.register(guarded(lambda: self.then(self)), first_interval=0.2)
             return None
+        self.gaps.append(gap)
         if self.esc_when is not None and self.esc_at is None and self.esc_when(self.job):
             self.press_esc()
         return TICK
@@ -128,7 +138,9 @@ class Watch:
         result(f"{self.name}_ticks", len(gaps))
         result(f"{self.name}_max_gap_s", f"{gaps[-1]:.3f}")
         result(f"{self.name}_median_gap_s", f"{gaps[len(gaps) // 2]:.3f}")
-        result(f"{self.name}_gaps_over_0.25_s", sum(g > STALL_LIMIT for g in gaps))
+        slow = sum(g > STALL_LIMIT for g in gaps)
+        result(f"{self.name}_gaps_over_0.25_s", slow)
+        result(f"{self.name}_final_display_s", f"{self.final_gap:.3f}")  # reported: Blender's own redraw
         result(f"{self.name}_max_modal_s", f"{max(modal_seconds):.4f}")
         if frame_evaluations:  # the new frame's evaluation (volume load, re-mesh): reported, not held
             result(f"{self.name}_max_frame_evaluation_s", f"{max(frame_evaluations):.3f}")
@@ -136,6 +148,10 @@ class Watch:
             result(f"{self.name}_invoke_to_first_frame_s", f"{self.first_frame - self.invoked:.3f}")
         expect(max(modal_seconds) <= STALL_LIMIT, f"{self.name}: modal() took {max(modal_seconds):.3f} s")
         expect(gaps[-1] <= GAP_LIMIT, f"{self.name}: the main loop stalled {gaps[-1]:.3f} s")
+        if self.hold_median:
+            median = gaps[len(gaps) // 2]
+            expect(median <= MEDIAN_LIMIT, f"{self.name}: half the main loop's passes took over {median:.3f} s")
+            expect(slow <= SLOW_PASSES_LIMIT, f"{self.name}: {slow} passes of the main loop took over {STALL_LIMIT} s")
         if self.esc_at is not None:
             stop = self.job.ended - self.esc_at
             result(f"{self.name}_esc_to_worker_end_s", f"{stop:.3f}")
@@ -149,7 +165,7 @@ def step_a():
     p = baking.props(bpy.context.scene)
     p.cache_directory = CACHE
     expect(invoke() == {"RUNNING_MODAL"}, "A: invoke")
-    bpy.app.timers.register(guarded(Watch("a", check_a)), first_interval=TICK)
+    bpy.app.timers.register(guarded(Watch("a", check_a, hold_median=True)), first_interval=TICK)
 
 
 def check_a(watch):

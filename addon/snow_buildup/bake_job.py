@@ -1,22 +1,28 @@
-"""One bake, run by snowbuild.bake.Bake, either in a worker thread (the modal operator) or in the caller's
-thread (execute(), the command line), with its progress, status line and outcome. No bpy here.
+"""One bake, run by snowbuild.bake.Bake, either in a process of its own (start(): the modal operator) or in
+the caller's thread (run(): execute(), the command line), with its progress, status line and outcome. No
+bpy here.
 
-The worker never touches Blender: the driver's progress callback only puts its Progress values into a
-thread-safe queue, which the operator's timer drains on the main thread (poll()). cancel() may be called
+start() runs the engine in snowbuild.worker at a lower priority (see there why), relayed by a thread of
+this process; where no process can be started (no usable interpreter) it bakes in that thread instead and
+says so on the console. Neither touches Blender: the progress callback only puts its Progress values into
+a thread-safe queue, which the operator's timer drains on the main thread (poll()). cancel() may be called
 from any thread; the engine notices within a fraction of a frame and every frame already on disk stays.
 """
 
+import os
 import queue
 import threading
 import time
 
-from . import native
+from . import bake_process, native
 
 # Callables run as observer(job, progress) on the thread running the bake, for every Progress of every job:
 # the command line prints through one, tests cancel through one. They must not touch bpy.
 observers = []
 
 _current = None
+
+HOLD_LIMIT = 1.0  # s: the longest hold() keeps the engine paused
 
 
 def current():
@@ -34,8 +40,16 @@ class BakeJob:
     Errors are not raised from run(): they end the job, and outcome() says what happened.
     """
 
-    def __init__(self, meshes, settings, directory, digest, threads=None, estimate=None):
+    def __init__(self, meshes, settings, directory, digest, threads=None, estimate=None, sources=None):
+        """``sources``: per mesh, the (name, vertices, triangles, quads, sticks) it was made from, for start()
+        to hand the bake to a process (None: start() bakes in a thread)."""
         snowbuild = native.load()
+        self._sources = sources
+        self._job_args = (directory, digest, threads, estimate)
+        self._process = None  # the WorkerProcess of start(), while it runs
+        self.worker_pid = None  # that process's id (None: the bake runs in this process)
+        self._held = False  # hold() paused the process
+        self._process_percent = None  # its scan conversion's percentage, as last reported
         self.interrupter = snowbuild.Interrupter()
         self.directory = directory
         # estimate: a BakeEstimate made before (the operator's), True to make one first (the command line).
@@ -77,19 +91,129 @@ class BakeJob:
             self._events.put(None)  # wakes a poller; poll() skips it
 
     def start(self):
-        """Bake in a worker thread; returns at once."""
+        """Bake in a process of its own (or, failing that, in a worker thread); returns at once."""
         global _current
         _current = self
         self.started = time.perf_counter()
-        # A daemon, so that quitting Blender mid-frame does not hang on it (cancel() first where possible).
-        self._thread = threading.Thread(target=self.run, name="snow_buildup-bake", daemon=True)
+        # A daemon, so that quitting Blender mid-frame does not hang on it: the worker process then sees its
+        # stdin close and cancels itself, keeping every frame it finished.
+        self._thread = threading.Thread(target=self._run_somewhere, name="snow_buildup-bake", daemon=True)
         self._thread.start()
+
+    def _run_somewhere(self):
+        reason = "the add-on was given no meshes to send it" if self._sources is None else None
+        if reason is None:
+            try:
+                if self._run_in_process():
+                    return
+            except BaseException as error:  # noqa: BLE001  (the job must end, or the UI would wait for ever)
+                self.error = error
+                self.ended = time.perf_counter()
+                self.finished.set()
+                self._events.put(None)
+                return
+            reason = "no Python interpreter beside Blender could run the engine"
+        print(f"Snow: baking inside Blender instead of in a process of its own: {reason}")
+        self.run()
+
+    def _run_in_process(self):
+        """Bake in snowbuild.worker; False when no interpreter got as far as taking the job."""
+        directory, digest, threads, estimate = self._job_args
+        job = bake_process.job_message(self._sources, self._bake.settings, directory, digest, threads, estimate)
+        try:
+            if not any(self._try_interpreter(interpreter, job) for interpreter in bake_process.interpreters()):
+                return False
+        finally:
+            if job["solid_path"] and os.path.exists(job["solid_path"]):
+                os.unlink(job["solid_path"])
+        self.ended = time.perf_counter()
+        self.finished.set()
+        self._events.put(None)
+        return True
+
+    def _try_interpreter(self, interpreter, job):
+        try:
+            return self._relay(bake_process.WorkerProcess(interpreter), job)
+        except bake_process.WorkerUnavailable as error:
+            print(f"Snow: {interpreter}: {error}")
+            return False
+
+    def _relay(self, process, job):
+        """Run the job in ``process``, relaying what it says; False if it ended before it took the job."""
+        bake_module = native.submodule("bake")
+        process.send(job)
+        messages = process.messages()
+        first = next(messages, None)
+        if first is None or first[0] != "hello":
+            process.wait()
+            return False
+        with self._lock:
+            self._process = process
+            self.worker_pid = first[1]
+        if self.cancel_requested:
+            process.cancel()
+        for message in messages:
+            kind = message[0]
+            if kind == "progress":
+                self._progress(bake_module.Progress(**message[1]))
+            elif kind == "percent":
+                self._process_percent = message[1]
+            elif kind == "estimate":
+                self._bake.estimate = native.submodule("estimate").BakeEstimate(**message[1])
+            elif kind == "result":
+                self.result = bake_module.BakeResult(**message[1])
+            elif kind == "error":
+                self.error = _rebuilt_error(message[1], message[2])
+                print(message[3], end="")  # the worker's traceback, for the console
+        process.wait()
+        with self._lock:
+            self._process = None
+        if self.result is None and self.error is None:
+            self.error = RuntimeError(f"the bake process ended without finishing ({process.exit_text()}); the "
+                                      "frames already on disk are kept, and Resume continues from them")
+        return True
 
     def cancel(self):
         if not self.cancel_requested:
             self.cancel_time = time.perf_counter()
         self.cancel_requested = True
         self.interrupter.cancel()
+        with self._lock:
+            process = self._process
+        if process is not None:
+            process.resume()
+            process.cancel()
+
+    def hold(self):
+        """Pause the engine while Blender takes in a frame that landed (main thread; resume with release()).
+
+        Even at a lower priority the engine slows Blender's evaluation and redraw of a new frame (they share
+        the CPU's caches and, with a software renderer, its cores): measured on the demo scene in Xvfb, the
+        main loop's pass that shows a frame took 0.24-0.31 s with the bake running, 0.19-0.21 s without.
+        Does nothing for a bake in a thread, or once canceled."""
+        with self._lock:
+            process = self._process if not self.cancel_requested else None
+            self._held = process is not None
+        if process is not None:
+            process.pause()
+            # Should the ticks that release it stop coming (the operator ended some other way), the engine
+            # goes on by itself.
+            timer = threading.Timer(HOLD_LIMIT, self.release)
+            timer.daemon = True
+            timer.start()
+
+    def release(self):
+        """Let a held engine go on (main thread)."""
+        with self._lock:
+            process, self._held = (self._process if self._held else None), False
+        if process is not None:
+            process.resume()
+
+    def engine_percent(self):
+        """The engine's scan-conversion percentage, wherever the engine runs."""
+        if self._process_percent is not None:
+            return self._process_percent
+        return self.interrupter.percent
 
     def stop_latency(self):
         """Seconds from cancel() to the end of the bake (None unless canceled and ended)."""
@@ -150,7 +274,7 @@ class BakeJob:
             started = self._scan_started if self.last_done < 0 else None
         if started is None:
             return None
-        engine = self.interrupter.percent
+        engine = self.engine_percent()
         estimate = self.estimate
         if estimate is None or not estimate.scan_seconds:
             return engine
@@ -214,3 +338,18 @@ class BakeJob:
     @property
     def succeeded(self):
         return self.error is None and self.result is not None and not self.result.canceled
+
+
+def _rebuilt_error(name, message):
+    """The worker's exception as one of the same class here, where this side has it (the engine's and the
+    bake's own, or a builtin), else a RuntimeError with its text."""
+    import builtins
+
+    for module in (native.load(), native.submodule("bake"), native.submodule("cache_files"), builtins):
+        cls = getattr(module, name, None)
+        if isinstance(cls, type) and issubclass(cls, BaseException):
+            try:
+                return cls(message)
+            except Exception:  # noqa: BLE001  (a constructor that wants other arguments)
+                break
+    return RuntimeError(f"{name}: {message}")

@@ -271,7 +271,7 @@ def start(context, planned, estimated=None):
         raise ValueError("a snow bake is already running; wait for it or press Esc")
     exported = planned.exported
     job = bake_job.BakeJob(exported.meshes, planned.settings, planned.directory, exported.digest,
-                           estimate=estimated)
+                           estimate=estimated, sources=exported.sources)
     pin_cache_directory(scene)
     _remember_objects(scene, exported.objects)
     geometry_watch.remember(scene, exported.digest)
@@ -355,8 +355,9 @@ def extend_frames(scene, last):
 
 
 # While baking, the snow mesh is made at cells of this many voxels (scene_import.set_preview): each frame
-# that lands is meshed and drawn on the UI thread, and half the resolution draws in about a third of the time.
-PREVIEW_VOXELS = 2.0
+# that lands is meshed and drawn on the UI thread. Half the resolution drew in about a third of the time; a
+# third of it took the pass that shows a frame in Xvfb from 0.22-0.29 s to 0.20-0.23 s (the target: 0.25 s).
+PREVIEW_VOXELS = 3.0
 
 
 def apply_progress(scene, events, shown):

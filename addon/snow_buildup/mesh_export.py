@@ -15,6 +15,7 @@ class Export(NamedTuple):
     warnings: list  # of str, one per skipped object
     objects: list = []  # the exported objects (those whose role is Ignore too: the cache depends on it)
     digest: str = ""  # snowbuild.scene.geometry_digest of the world-space meshes: a cache is of this geometry
+    sources: list = []  # per mesh: (name, vertices, triangles, quads, sticks), what it was made from
 
 
 class Faces(NamedTuple):
@@ -40,7 +41,7 @@ def export_objects(objects, depsgraph):
     to convert, or when a mesh object has no faces.
     """
     snowbuild = native.load()
-    meshes, warnings, exported, arrays = [], [], [], []
+    meshes, warnings, exported, arrays, sources = [], [], [], [], []
     for ob in objects:
         if ob.type != "MESH":
             warnings.append(f"skipped '{ob.name}' ({ob.type.lower()}): not a mesh object")
@@ -53,8 +54,9 @@ def export_objects(objects, depsgraph):
             arrays.append((ob.name, None, None, None, "ignore", None))
             continue
         faces = canonical(world_faces(ob, depsgraph))
-        meshes.append(snowbuild.Mesh(ob.name, faces.vertices, _or_none(faces.triangles), _or_none(faces.quads),
-                                     faces.sticks))
+        source = (ob.name, faces.vertices, _or_none(faces.triangles), _or_none(faces.quads), faces.sticks)
+        meshes.append(snowbuild.Mesh(*source))
+        sources.append(source)
         exported.append(ob)
         arrays.append((ob.name, faces.vertices, faces.triangles, faces.quads, role(ob), faces.sticks))
     if not meshes:
@@ -64,7 +66,7 @@ def export_objects(objects, depsgraph):
         skipped = f" ({'; '.join(warnings)})" if warnings else ""
         raise ValueError(f"no mesh objects to convert{skipped}; select at least one mesh object")
     digest = native.submodule("scene").geometry_digest(arrays)
-    return Export(meshes, warnings, exported, digest)
+    return Export(meshes, warnings, exported, digest, sources)
 
 
 def canonical(faces):

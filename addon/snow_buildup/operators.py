@@ -151,6 +151,8 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
             self._update_status(context)
             return {"RUNNING_MODAL"}
         if event.type == "TIMER":
+            # A tick comes after the main loop has evaluated and drawn what the last tick showed.
+            self._job.release()
             scene = bpy.data.scenes.get(self._scene_name)
             events = self._job.poll()
             if scene is not None and not self._display_failed:
@@ -159,6 +161,8 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
                 except USER_ERRORS as error:  # the bake goes on; the frames stay on disk
                     self._display_failed = True
                     self.report({"WARNING"}, f"Snow: cannot show the baked frames: {error}")
+                if any(e.kind == "frame" for e in events) and not self._job.finished.is_set():
+                    self._job.hold()  # until the next tick: Blender takes the new frame in at full speed
             if self._job.finished.is_set():
                 self._end_modal(context)
                 return self._finish(context, self._job)
@@ -193,6 +197,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         _redraw(context)
 
     def _end_modal(self, context):
+        self._job.release()
         wm = context.window_manager
         wm.event_timer_remove(self._timer)
         wm.progress_end()

@@ -68,6 +68,14 @@ def _accumulate_one_frame(scripts):
     check(bpy.ops.snow_buildup.accumulate() == {"FINISHED"}, "Accumulate Snow")
     check(sorted(os.listdir(p.cache_directory))[-1] == "snow_0001.vdb", f"{os.listdir(p.cache_directory)}")
     check(bpy.ops.snow_buildup.free() == {"FINISHED"}, "Free")
+    # The modal bake's engine process imports this copy too (the add-on folder on its path, nothing else).
+    addon = sys.modules["snow_buildup"]
+    job, _ = addon.baking.prepare(bpy.context)
+    job.start()
+    check(job.wait(60) and job.succeeded, f"the bake in a process: {job.outcome()}")
+    check(job.worker_pid not in (None, os.getpid()), f"worker pid {job.worker_pid}")
+    check(sorted(os.listdir(p.cache_directory))[-1] == "snow_0001.vdb", f"{os.listdir(p.cache_directory)}")
+    bpy.ops.snow_buildup.free()
 
 
 def test_staged_bundle():

@@ -119,3 +119,44 @@ def test_a_missing_or_truncated_job_ends_the_worker_with_status_2(data):
                           stdout=subprocess.PIPE) as process:
         out, _ = process.communicate(data, timeout=30)
     assert process.returncode == 2 and out == b""
+
+
+PAUSING_PARENT = r"""
+import os, signal, subprocess, sys
+sys.path.insert(0, sys.argv[1])
+from snowbuild import worker
+import test_worker as t
+process = subprocess.Popen([sys.executable] + worker.command(t.PACKAGE_DIR), stdin=subprocess.PIPE,
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+worker.write_message(process.stdin, {"meshes": t.sources(t.SCENE), "settings": dict(t.SCENE.settings, frames=40),
+                                     "directory": sys.argv[2], "digest": t.SCENE.digest(), "threads": None,
+                                     "estimate": None, "solid_path": None})
+for message in t.messages(process):
+    if message[0] == "progress" and message[1]["kind"] == "frame":
+        break
+process.send_signal(signal.SIGSTOP)  # as the add-on does while Blender takes in a frame
+print(process.pid, flush=True)
+os._exit(0)  # and dies before it sends SIGCONT
+"""
+
+
+def _ended(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+
+
+def test_a_worker_paused_by_a_parent_that_dies_wakes_and_cancels(tmp_path):
+    here = os.path.dirname(os.path.abspath(__file__))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([PACKAGE_DIR, here]))
+    parent = subprocess.run([sys.executable, "-c", PAUSING_PARENT, PACKAGE_DIR, str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=60, env=env)
+    pid = int(parent.stdout.split()[0])
+    deadline = time.monotonic() + 10.0
+    while not _ended(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _ended(pid), "the paused worker outlived its parent"
+    settings = dict(SCENE.settings, frames=40)
+    assert 0 <= bake.Bake(SCENE.meshes(), settings, tmp_path / "out", digest=SCENE.digest()).cached_frames() < 40

@@ -46,7 +46,10 @@ def job_message(meshes, settings, directory, digest, threads, estimate):
 
 
 class WorkerProcess:
-    """One running snowbuild.worker: send() the job, then messages() until it ends; cancel() from any thread."""
+    """One running snowbuild.worker: send() the job, then messages() until it ends; cancel() from any thread.
+
+    The thread that starts it must outlive it: Linux sends the worker its parent-death signal (SIGCONT, see
+    pause()) when that thread ends. BakeJob starts it in the thread that relays its messages and waits."""
 
     def __init__(self, interpreter):
         package_dir = os.path.dirname(os.path.dirname(os.path.abspath(native.load().__file__)))

@@ -1,4 +1,4 @@
-"""Operators: Accumulate Snow (modal with a worker thread, or blocking in execute()), Free, Cancel, and
+"""Operators: Accumulate Snow (modal, the engine in a process of its own, or blocking in execute()), Free, Cancel, and
 Convert Selected to Level Sets. Thin: the work is in baking.py and bake_job.py."""
 
 import os
@@ -107,7 +107,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
             wm.progress_end()
         return self._finish(context, job)
 
-    # ---- modal: the UI stays responsive while a worker thread bakes --------------------------------
+    # ---- modal: the UI stays responsive while the engine bakes in its own process -----------------
 
     def invoke(self, context, _event):
         planned = self._plan(context)

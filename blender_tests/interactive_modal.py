@@ -116,7 +116,9 @@ class Watch:
         result(f"{self.name}_max_tick_gap_s", f"{max(self.gaps):.3f}")
         per_frame = job.seconds_per_frame()
         result(f"{self.name}_s_per_frame", f"{per_frame:.3f}" if per_frame else "none")
-        result(f"{self.name}_statuses", " | ".join(self.statuses[:4]))
+        # The first status, then the first few of the frames (the scan's percentage makes a status a tick).
+        shown = [s for i, s in enumerate(self.statuses) if i == 0 or not s.startswith("scan-converting")]
+        result(f"{self.name}_statuses", " | ".join(shown[:4]))
         result(f"{self.name}_volume_frames_seen", sorted(set(self.durations)))
         bpy.app.timers.register(guarded(self.then), first_interval=0.2)
         return None

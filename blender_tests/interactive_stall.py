@@ -30,9 +30,10 @@ from snow_buildup import bake_job, baking, operators  # noqa: E402
 CACHE = sys.argv[sys.argv.index("--") + 1]
 TICK = 0.01
 STALL_LIMIT = 0.25  # the add-on's own main-thread time for one event
-# Any stall, Blender's own redraws included. In Xvfb every redraw is drawn in software (0.2-0.5 s on the demo
-# scene while the bake takes both cores), and the viewport's anti-aliasing redraws 8 times after each new
-# frame; so this bound is looser than the add-on's own (STALL_LIMIT), but a frozen UI still fails it.
+# Any stall, Blender's own redraws included. In Xvfb every redraw is drawn in software (0.06 s alone on the demo
+# scene, 0.2-0.5 s beside a bake at Blender's priority), and the viewport's anti-aliasing redraws 8 times
+# after each new frame; so this bound is looser than the add-on's own (STALL_LIMIT), but a frozen UI still
+# fails it.
 GAP_LIMIT = 1.5
 # Half the main loop's passes during a whole bake end within this: the bake runs in a process of lower
 # priority (snowbuild.worker), so Blender's redraws take what they need. With the engine in a thread of

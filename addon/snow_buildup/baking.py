@@ -356,7 +356,7 @@ def extend_frames(scene, last):
 
 # While baking, the snow mesh is made at cells of this many voxels (scene_import.set_preview): each frame
 # that lands is meshed and drawn on the UI thread. Half the resolution drew in about a third of the time; a
-# third of it took the pass that shows a frame in Xvfb from 0.22-0.29 s to 0.20-0.23 s (the target: 0.25 s).
+# third of it took the pass that shows a frame in Xvfb from 0.22-0.29 s to 0.21-0.25 s (the target: 0.25 s).
 PREVIEW_VOXELS = 3.0
 
 

@@ -164,7 +164,8 @@ class BakeJob:
                 self.result = bake_module.BakeResult(**message[1])
             elif kind == "error":
                 self.error = _rebuilt_error(message[1], message[2])
-                print(message[3], end="")  # the worker's traceback, for the console
+                if not isinstance(self.error, (ValueError, OSError)):  # not the user's to fix: how it came
+                    print(message[3], end="")
         process.wait()
         with self._lock:
             self._process = None
@@ -203,7 +204,7 @@ class BakeJob:
             timer.start()
 
     def release(self):
-        """Let a held engine go on (main thread)."""
+        """Let a held engine go on (any thread; nothing happens unless it is held)."""
         with self._lock:
             process, self._held = (self._process if self._held else None), False
         if process is not None:

@@ -8,10 +8,10 @@ too, and an unprivileged thread can never raise its priority back); a process ca
 ``NICE`` and takes only what the UI leaves. A crash of the engine (an out-of-memory kill, say) also ends
 this process and not the host, and its memory goes back to the system when it exits.
 
-Protocol (``serve()``): the parent writes one message, the job: {"path": the directory holding the
-snowbuild package, "meshes": [(name, vertices, triangles, quads, sticks), ...] (NumPy arrays or None),
-"settings", "directory", "digest", "threads", "estimate": a BakeEstimate's fields, True (make one) or None, "solid_path": a
-VDB file holding the estimate's level set (deleted once read) or None}. Then any byte on stdin cancels the
+Protocol (``serve()``, started as ``command()`` says): the parent writes one message, the job: {"meshes":
+[(name, vertices, triangles, quads, sticks), ...] (NumPy arrays or None), "settings", "directory",
+"digest", "threads", "estimate": a BakeEstimate's fields, True (make one) or None, "solid_path": a VDB
+file holding the estimate's level set (deleted once read) or None}. Then any byte on stdin cancels the
 bake, and so does end of file (the parent has gone). This process answers with messages ("hello", pid),
 ("estimate", fields), ("progress", fields), ("percent", n) while the scan conversion runs, then one of
 ("result", fields) or ("error", type name, message, traceback). A message is a 4-byte little-endian
@@ -25,7 +25,6 @@ import io
 import os
 import pickle
 import struct
-import sys
 import threading
 import traceback
 

@@ -45,7 +45,7 @@ class BakeJob:
         to hand the bake to a process (None: start() bakes in a thread)."""
         snowbuild = native.load()
         self._sources = sources
-        self._job_args = (directory, digest, threads, estimate)
+        self._estimate_arg = estimate  # as given: a BakeEstimate, True or None (for the worker's job)
         self._process = None  # the WorkerProcess of start(), while it runs
         self.worker_pid = None  # that process's id (None: the bake runs in this process)
         self._held = False  # hold() paused the process
@@ -86,9 +86,12 @@ class BakeJob:
         except BaseException as error:  # noqa: BLE001  (handed to outcome(); the worker must not die silently)
             self.error = error
         finally:
-            self.ended = time.perf_counter()
-            self.finished.set()
-            self._events.put(None)  # wakes a poller; poll() skips it
+            self._end()
+
+    def _end(self):
+        self.ended = time.perf_counter()
+        self.finished.set()
+        self._events.put(None)  # wakes a poller; poll() skips it
 
     def start(self):
         """Bake in a process of its own (or, failing that, in a worker thread); returns at once."""
@@ -108,9 +111,7 @@ class BakeJob:
                     return
             except BaseException as error:  # noqa: BLE001  (the job must end, or the UI would wait for ever)
                 self.error = error
-                self.ended = time.perf_counter()
-                self.finished.set()
-                self._events.put(None)
+                self._end()
                 return
             reason = "no Python interpreter beside Blender could run the engine"
         print(f"Snow: baking inside Blender instead of in a process of its own: {reason}")
@@ -118,17 +119,16 @@ class BakeJob:
 
     def _run_in_process(self):
         """Bake in snowbuild.worker; False when no interpreter got as far as taking the job."""
-        directory, digest, threads, estimate = self._job_args
-        job = bake_process.job_message(self._sources, self._bake.settings, directory, digest, threads, estimate)
+        bake = self._bake
+        job = bake_process.job_message(self._sources, bake.settings, bake.directory, bake.digest, bake.threads,
+                                       self._estimate_arg)
         try:
             if not any(self._try_interpreter(interpreter, job) for interpreter in bake_process.interpreters()):
                 return False
         finally:
             if job["solid_path"] and os.path.exists(job["solid_path"]):
                 os.unlink(job["solid_path"])
-        self.ended = time.perf_counter()
-        self.finished.set()
-        self._events.put(None)
+        self._end()
         return True
 
     def _try_interpreter(self, interpreter, job):

@@ -84,7 +84,7 @@ def _run(job, stdin, out):
               for name, vertices, triangles, quads, sticks in job["meshes"]]
     estimate = job.get("estimate")  # None, True (the bake makes one) or a BakeEstimate's fields
     if isinstance(estimate, dict):
-        estimate = estimate_module.BakeEstimate(**job["estimate"])
+        estimate = estimate_module.BakeEstimate(**estimate)
         if job.get("solid_path"):
             try:
                 grids, _ = snowbuild.read_vdb(job["solid_path"])

@@ -42,11 +42,12 @@ inline double shapeDistance(const openvdb::Vec3d& w, double sphere, const Deposi
     return std::max({graph, sphere, floor});
 }
 
-/// Visit every voxel whose value the union with @a shape lowers: body(ijk, old, new).
+/// Visit every voxel within @a margin of the deposit's sphere whose value the union with @a shape
+/// lowers: body(ijk, old, new), the new value no lower than -@a band.
 template<typename AccessorT, typename Body>
-void forEachRaisedVoxel(AccessorT& acc, double dx, float band, const DepositShape& shape, Body&& body)
+void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, const DepositShape& shape, Body&& body)
 {
-    const double reach = shape.profile.r + band;  // the new surface lies within r; its band within r + band
+    const double reach = shape.profile.r + margin;
     const openvdb::Vec3d c = shape.centre;
     const openvdb::Coord lo = openvdb::Coord::floor((c - openvdb::Vec3d(reach)) / dx);
     const openvdb::Coord hi = openvdb::Coord::floor((c + openvdb::Vec3d(reach)) / dx) + openvdb::Coord(1);
@@ -166,7 +167,11 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     const double dx = surface.voxelSize()[0];
     auto acc = surface.getConstAccessor();
     double added = 0.0;
-    forEachRaisedVoxel(acc, dx, surface.background(), shape, [&](const openvdb::Coord&, float old, float updated) {
+    // Only voxels whose new value is below half a voxel change insideFraction(), and the shape's value
+    // is at least the sphere's, |w| - r: a voxel's margin past the sphere holds all of them (the same sum,
+    // bit for bit, as over the band's reach, whose other voxels add 0.0). A dry run reads an eighth of the
+    // voxels a write does on the Figure 9 sphere (r = 2.9 voxels, band 5).
+    forEachRaisedVoxel(acc, dx, surface.background(), dx, shape, [&](const openvdb::Coord&, float old, float updated) {
         added += insideFraction(updated, dx) - insideFraction(old, dx);
     });
     return added * dx * dx * dx;
@@ -177,7 +182,9 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     const double dx = surface.voxelSize()[0];
     auto acc = surface.getConstAccessor();
     DepositPlan plan;
-    forEachRaisedVoxel(acc, dx, surface.background(), shape, [&](const openvdb::Coord& ijk, float old, float updated) {
+    // The new surface lies within r; its band within r + band.
+    forEachRaisedVoxel(acc, dx, surface.background(), surface.background(), shape,
+                       [&](const openvdb::Coord& ijk, float old, float updated) {
         plan.added += insideFraction(updated, dx) - insideFraction(old, dx);
         plan.writes.emplace_back(ijk, updated);
     });

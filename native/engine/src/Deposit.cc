@@ -149,16 +149,16 @@ private:
     std::size_t mCount = 0;
 };
 
-/// A voxel and its value, smallest value first (ties by coordinate, so the order never depends on
-/// anything but the grid): the frontier of the layer's Dijkstra and fast-marching passes.
+/// A box voxel's index and its value, smallest value first (ties by index, which orders as the
+/// coordinates do, so the order never depends on anything but the grid): the fast march's frontier.
 struct LaterEntry
 {
-    bool operator()(const std::pair<float, openvdb::Coord>& a, const std::pair<float, openvdb::Coord>& b) const
+    bool operator()(const std::pair<float, std::size_t>& a, const std::pair<float, std::size_t>& b) const
     {
         return a.first > b.first || (a.first == b.first && b.second < a.second);
     }
 };
-using NearestFirst = std::priority_queue<std::pair<float, openvdb::Coord>, std::vector<std::pair<float, openvdb::Coord>>, LaterEntry>;
+using NearestFirst = std::priority_queue<std::pair<float, std::size_t>, std::vector<std::pair<float, std::size_t>>, LaterEntry>;
 
 } // namespace
 
@@ -505,17 +505,18 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
     // have jumped by the layer's height just above the new surface, and where layers piled up past the
     // band's width the band had no voxels above the snow at all (OpenVDB's volume measure, which
     // weighs the gradient at the crossing, then counted two or three times the snow).
+    //
+    // In box indices: every voxel the march reaches has d < widest, so it and its six neighbours lie in
+    // the box, and a neighbour is an index plus a stride.
     auto phi = mPhi.reader(mSurface);
     auto objects = mObjects.reader(mSolid);
-    auto value = [&](const openvdb::Coord& ijk) {
-        if (mBox.contains(ijk)) {
-            const std::size_t i = mBox.at(ijk);
-            if (written.on[i]) return written.value[i];
-        }
-        return phi.getValue(ijk);
+    const std::ptrdiff_t strides[3] = {std::ptrdiff_t(mBox.dim[1]) * mBox.dim[2], mBox.dim[2], 1};
+    auto coordOf = [&](std::size_t i) {
+        const std::size_t yz = std::size_t(mBox.dim[1]) * std::size_t(mBox.dim[2]);
+        return mBox.lo.offsetBy(int(i / yz), int(i % yz / std::size_t(mBox.dim[2])), int(i % std::size_t(mBox.dim[2])));
     };
-    // Where the march may go: free air past the reach, inside the widest radius (every such voxel lies
-    // in the box).
+    auto value = [&](std::size_t i, const openvdb::Coord& ijk) { return written.on[i] ? written.value[i] : phi.getValue(ijk); };
+    // Where the march may go: free air past the reach, inside the widest radius.
     auto open = [&](const openvdb::Coord& n, float& old) {
         if ((n.asVec3d() * mDx - mSurfacePoint).length() >= mWidest) return false;
         old = phi.getValue(n);
@@ -534,20 +535,22 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
                 edge = open(n, old);
             }
         }
-        if (edge) queue.emplace(v, ijk);
+        if (edge) queue.emplace(v, mBox.at(ijk));
     }
     const float band = 0.999f * mBand;
-    std::vector<openvdb::Coord> air;
+    std::vector<std::size_t> air;
     while (!queue.empty()) {
-        const auto [v, ijk] = queue.top();
+        const auto [v, at] = queue.top();
         queue.pop();
-        if (v > value(ijk)) continue;  // superseded
+        const openvdb::Coord ijk = coordOf(at);
+        if (v > value(at, ijk)) continue;  // superseded
         for (int axis = 0; axis < 3; ++axis) {
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
                 float old;
                 if (!open(n, old)) continue;
+                const std::size_t i = std::size_t(std::ptrdiff_t(at) + side * strides[axis]);
                 double upwind[3];
                 for (int a = 0; a < 3; ++a) {
                     openvdb::Coord lo = n, hi = n;
@@ -556,19 +559,19 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
                     // A neighbour inside the snow puts the crossing between it and n: n is at most a
                     // voxel out, never inside (a negative upwind value grew a lip of snow into the air
                     // past a ground's edge).
-                    upwind[a] = std::max(std::min(value(lo), value(hi)), 0.0f);
+                    upwind[a] = std::max(std::min(value(std::size_t(std::ptrdiff_t(i) - strides[a]), lo),
+                                                  value(std::size_t(std::ptrdiff_t(i) + strides[a]), hi)), 0.0f);
                 }
                 const float u = float(eikonalUpdate(upwind, mDx));
-                const std::size_t i = mBox.at(n);
                 if (u >= std::min(written.on[i] ? written.value[i] : old, band)) continue;
-                if (!written.on[i]) air.push_back(n);
+                if (!written.on[i]) air.push_back(i);
                 written.on[i] = 1;
                 written.value[i] = u;
-                queue.emplace(u, n);
+                queue.emplace(u, i);
             }
         }
     }
-    for (const openvdb::Coord& ijk : air) plan.writes.emplace_back(ijk, written.value[mBox.at(ijk)]);
+    for (const std::size_t i : air) plan.writes.emplace_back(coordOf(i), written.value[i]);
 }
 
 DepositPlan DrapedLayer::plan(double radius, double alpha, double height) const

@@ -162,9 +162,13 @@ class Watch:
             expect("canceled" in self.job.outcome()[1], self.job.outcome()[1])
 
 
+def set_cache_directory():
+    # Set well before A is pressed, as a user would: a setting changed just before pressing set off the
+    # viewport's anti-aliasing redraws, which in Xvfb (drawn in software) held up the first frame by 0.3 s.
+    baking.props(bpy.context.scene).cache_directory = CACHE
+
+
 def step_a():
-    p = baking.props(bpy.context.scene)
-    p.cache_directory = CACHE
     expect(invoke() == {"RUNNING_MODAL"}, "A: invoke")
     bpy.app.timers.register(guarded(Watch("a", check_a, hold_median=True)), first_interval=TICK)
 
@@ -201,4 +205,5 @@ def check_c(watch):
 
 _timed_modal()
 snow_buildup.register()
-_driver.start(step_a, 1.0)
+bpy.app.timers.register(guarded(set_cache_directory), first_interval=0.2)
+_driver.start(step_a, 2.0)

@@ -1,13 +1,15 @@
 """The modal bake's engine runs in a process of its own (snowbuild.worker, at a lower priority), so it can
 neither freeze nor crash Blender: its frames are those of a bake inside Blender; a worker killed mid-bake
 ends the bake with an error that says so, Blender carries on, the frames on disk stay and Resume finishes
-them; where no interpreter can run the worker, the bake runs in a thread instead."""
+them; a worker started ahead of its job (while the operator estimates) takes the next bake, and one never
+given a job exits; where no interpreter can run the worker, the bake runs in a thread instead."""
 
 import os
 import shutil
 import signal
 import sys
 import tempfile
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _support  # noqa: E402
@@ -82,6 +84,28 @@ def test_a_killed_worker_fails_the_bake_keeps_its_frames_and_resume_finishes():
     check(job.succeeded and baking.cache_info(bpy.context.scene).complete, f"resume: {job.outcome()}")
 
 
+def test_a_prestarted_worker_takes_the_next_job_and_one_never_given_a_job_exits():
+    # Discarded (a dialog dismissed): the worker sees its stdin close and exits, reaped by the add-on.
+    bake_process.prestart()
+    spare = bake_process._spare[1]._process
+    bake_process.discard_prestarted()
+    check(bake_process._spare is None, "a discarded worker is still on offer")
+    for _ in range(100):
+        if spare.poll() is not None:
+            break
+        time.sleep(0.05)
+    check(spare.poll() == 2, f"a worker never given a job: {spare.poll()} (2: it saw no job)")
+    # Taken: the next bake runs in the process prestart() started, not in one of its own.
+    directory = os.path.join(TMP, "prestarted")
+    bpy.ops.snow_buildup.free()
+    bake_process.prestart()
+    pid = bake_process._spare[1]._process.pid
+    job, pids = _started(directory)
+    _finished(job)
+    check(job.succeeded and set(pids) == {pid}, f"{job.outcome()}: worker pids {set(pids)}, prestarted {pid}")
+    check(bake_process._spare is None, "the prestarted worker is still on offer after its bake")
+
+
 def test_without_a_usable_interpreter_the_bake_runs_in_a_thread():
     directory = os.path.join(TMP, "thread")
     original = bake_process.interpreters
@@ -99,6 +123,7 @@ try:
     snow_buildup.register()
     _support.run(test_the_bake_runs_in_another_process_and_writes_the_frames_of_one_inside_blender,
                  test_a_killed_worker_fails_the_bake_keeps_its_frames_and_resume_finishes,
+                 test_a_prestarted_worker_takes_the_next_job_and_one_never_given_a_job_exits,
                  test_without_a_usable_interpreter_the_bake_runs_in_a_thread)
 finally:
     shutil.rmtree(TMP, ignore_errors=True)

@@ -105,6 +105,8 @@ class BakeJob:
 
     def _run_somewhere(self):
         reason = "the add-on was given no meshes to send it" if self._sources is None else None
+        if reason is not None:
+            bake_process.discard_prestarted()
         if reason is None:
             try:
                 if self._run_in_process():
@@ -133,7 +135,8 @@ class BakeJob:
 
     def _try_interpreter(self, interpreter, job):
         try:
-            return self._relay(bake_process.WorkerProcess(interpreter), job)
+            process = bake_process.take_prestarted(interpreter) or bake_process.WorkerProcess(interpreter)
+            return self._relay(process, job)
         except bake_process.WorkerUnavailable as error:
             print(f"Snow: {interpreter}: {error}")
             return False

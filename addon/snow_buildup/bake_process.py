@@ -8,8 +8,12 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 
 from . import native
+
+_spare_lock = threading.Lock()
+_spare = None  # (interpreter, WorkerProcess) started by prestart() and not yet given a job
 
 
 class WorkerUnavailable(RuntimeError):
@@ -45,11 +49,51 @@ def job_message(meshes, settings, directory, digest, threads, estimate):
             "digest": digest, "threads": threads, "estimate": fields, "solid_path": solid_path}
 
 
+def prestart():
+    """Start a worker before its job exists, so that its interpreter's start and imports (0.3-0.4 s of the
+    demo scene's first frame in Xvfb) overlap the operator's estimate; the next take_prestarted() gets it.
+    Called on Blender's main thread, which outlives any worker (see WorkerProcess). Where no interpreter
+    starts, nothing: the bake then finds that out as it would have."""
+    discard_prestarted()
+    for interpreter in interpreters():
+        try:
+            process = WorkerProcess(interpreter)
+        except WorkerUnavailable:
+            continue
+        global _spare
+        with _spare_lock:
+            _spare = (interpreter, process)
+        return
+
+
+def take_prestarted(interpreter):
+    """The worker prestart() started with ``interpreter``, or None; the caller owns it from here."""
+    global _spare
+    with _spare_lock:
+        spare, _spare = _spare, None
+    if spare is None:
+        return None
+    if spare[0] == interpreter:
+        return spare[1]
+    spare[1].discard()
+    return None
+
+
+def discard_prestarted():
+    """End the worker prestart() left waiting (the bake was not confirmed, or could not start)."""
+    global _spare
+    with _spare_lock:
+        spare, _spare = _spare, None
+    if spare is not None:
+        spare[1].discard()
+
+
 class WorkerProcess:
     """One running snowbuild.worker: send() the job, then messages() until it ends; cancel() from any thread.
 
     The thread that starts it must outlive it: Linux sends the worker its parent-death signal (SIGCONT, see
-    pause()) when that thread ends. BakeJob starts it in the thread that relays its messages and waits."""
+    pause()) when that thread ends. BakeJob starts it in the thread that relays its messages and waits, or
+    prestart() on Blender's main thread."""
 
     def __init__(self, interpreter):
         package_dir = os.path.dirname(os.path.dirname(os.path.abspath(native.load().__file__)))
@@ -104,6 +148,10 @@ class WorkerProcess:
         except (OSError, ValueError):
             pass
         return self._process.wait()
+
+    def discard(self):
+        """End a worker that was never sent a job: it sees its stdin close and exits; reaped by a thread."""
+        threading.Thread(target=self.wait, name="snow_buildup-reap", daemon=True).start()
 
     def exit_text(self):
         code = self._process.poll()

@@ -366,7 +366,10 @@ def apply_progress(scene, events, shown):
     ``shown`` says whether this bake has made its objects yet: the first frame it reports makes them
     (with a new datablock), later frames only extend the sequence.
     """
-    last = max((e.frame for e in events if e.kind in ("frame", "resume", "up_to_date")), default=None)
+    # Frame 0 is the scene before any snow: nothing to see yet, and in a viewport drawn in software the
+    # redraws that taking it in sets off (the anti-aliasing's eight) took the CPU from frame 1's bake.
+    last = max((e.frame for e in events if e.kind in ("resume", "up_to_date") or (e.kind == "frame" and e.frame >= 1)),
+               default=None)
     if last is None:
         return shown
     if shown:

@@ -7,7 +7,7 @@ import time
 import bpy
 from bpy.props import BoolProperty, FloatProperty, StringProperty
 
-from . import bake_job, baking, convert, scene_import
+from . import bake_job, bake_process, baking, convert, scene_import
 
 # RuntimeError covers native.NativeModuleError and snowbuild.Cancelled too.
 USER_ERRORS = (ValueError, RuntimeError, OSError)
@@ -113,6 +113,8 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         planned = self._plan(context)
         if planned is None:
             return {"CANCELLED"}
+        # The bake's process starts now and imports the engine while the estimate runs.
+        bake_process.prestart()
         # Before any heavy work, what it will cost (a probe of about 0.3 s); a bake estimated to take long
         # or much memory is shown and asked for, as Blender asks before anything it cannot undo.
         estimated = baking.estimate(context.scene, planned)
@@ -133,6 +135,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
     def _run_modal(self, context, planned, estimated):
         job = self._start(context, planned, estimated)
         if job is None:
+            bake_process.discard_prestarted()
             return {"CANCELLED"}
         # The scene by name: a reference kept across events would dangle if the scene were deleted meanwhile.
         self._job, self._scene_name, self._shown, self._status = job, context.scene.name, False, None
@@ -161,7 +164,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
                 except USER_ERRORS as error:  # the bake goes on; the frames stay on disk
                     self._display_failed = True
                     self.report({"WARNING"}, f"Snow: cannot show the baked frames: {error}")
-                if any(e.kind == "frame" for e in events) and not self._job.finished.is_set():
+                if any(e.kind == "frame" and e.frame >= 1 for e in events) and not self._job.finished.is_set():
                     self._job.hold()  # until the next tick: Blender takes the new frame in at full speed
             if self._job.finished.is_set():
                 self._end_modal(context)
@@ -175,6 +178,7 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
         # Or the confirmation dialog was dismissed: there is no bake to stop, and nothing was changed.
         if getattr(self, "_job", None) is None:
             self._confirming = None
+            bake_process.discard_prestarted()
             return
         self._job.cancel()
         self._job.wait(10.0)

@@ -148,6 +148,10 @@ def serve():
         os.nice(NICE)
     except OSError:
         pass
+    # What the job needs (numpy unpickles its arrays), imported before it is read: a worker started ahead
+    # of its job (the add-on's prestart) does this while the operator estimates.
+    import numpy  # noqa: F401
+    from snowbuild import bake, estimate  # noqa: F401
     # Unbuffered, so that a cancel byte sent right after the job is left for the watcher to read.
     stdin = io.FileIO(0, "rb", closefd=False)
     job = read_message(stdin)

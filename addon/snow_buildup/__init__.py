@@ -20,11 +20,11 @@ _reloading = "native" in locals()
 import bpy  # noqa: E402
 
 # native.py loads the engine lazily, so a missing engine never stops the add-on from being enabled.
-from . import (native, settings_table, cache, bake_job, mesh_export, geometry_watch, convert,  # noqa: E402
-               material, scene_import, properties, baking, cache_sync, operators, panel, preferences, cli)
+from . import (native, settings_table, cache, bake_process, bake_job, mesh_export, geometry_watch,  # noqa: E402
+               convert, material, scene_import, properties, baking, cache_sync, operators, panel, preferences, cli)
 
-_modules = (native, settings_table, cache, bake_job, mesh_export, geometry_watch, convert, material, scene_import,
-            properties, baking, cache_sync, operators, panel, preferences, cli)
+_modules = (native, settings_table, cache, bake_process, bake_job, mesh_export, geometry_watch, convert, material,
+            scene_import, properties, baking, cache_sync, operators, panel, preferences, cli)
 if _reloading:
     import importlib
 
@@ -56,6 +56,7 @@ def unregister():
     if job is not None:  # a worker must not outlive the add-on that reads its results
         job.cancel()
         job.wait(10.0)
+    bake_process.discard_prestarted()
     bpy.types.VIEW3D_MT_object_quick_effects.remove(operators.draw_quick_effects_menu)
     geometry_watch.unregister()
     cache_sync.unregister()

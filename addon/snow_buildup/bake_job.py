@@ -104,10 +104,10 @@ class BakeJob:
         self._thread.start()
 
     def _run_somewhere(self):
-        reason = "the add-on was given no meshes to send it" if self._sources is None else None
-        if reason is not None:
-            bake_process.discard_prestarted()
-        if reason is None:
+        if self._sources is None:
+            bake_process.discard_prestarted()  # it would have nothing to run
+            reason = "the add-on was given no meshes to send it"
+        else:
             try:
                 if self._run_in_process():
                     return

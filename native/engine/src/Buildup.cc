@@ -144,10 +144,10 @@ std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceCon
 }
 
 /// One deposit of a batch, scheduled in a wave of deposits whose regions are disjoint.
-/// Where a deposit may read phi_D and where it may write it (a write is read too: reads holds writes).
+/// Where a deposit's plan may read phi_D and where it may write it (planReads holds writes).
 struct Influence
 {
-    openvdb::CoordBBox reads, writes;
+    openvdb::CoordBBox planReads, writes;
 };
 
 struct ScheduledDeposit
@@ -176,11 +176,12 @@ openvdb::Vec3d remainderStart(const FrameRun& run, const DepositSite& site, Path
     return x;
 }
 
-/// The voxels a deposit at @a site may read, and those it may write. Reads: the centre moves inwards by
-/// less than a domain radius, the shape reaches a domain radius further and rewrites the band around it,
-/// the remainder's lowest point lies a domain radius from the centre and is lifted back to the surface (at
-/// most about two more), plus the trilinear stencil. Writes: the shape's sphere (or a draped layer's
-/// block, a domain radius and three voxels round the site) and the band round it.
+/// The voxels a deposit at @a site may read while it is planned, and those it may write. Its centre
+/// lies within a domain radius of the site and its shape within a domain radius of the centre, with the
+/// band round it (planDeposit) or the shape's dry runs there (measureDeposit, findHoldSite's rim); a
+/// draped layer reads its block a domain radius and 7 voxels round the site and the feet's stencils up
+/// to 3 voxels beyond; two voxels more for trilinear stencils and rounding. Writes: the shape's sphere
+/// with its band, or the layer's block (a domain radius and 3 voxels).
 Influence influence(const FrameRun& run, const Package& p, const DepositSite& site)
 {
     const double dx = run.context.voxelSize;
@@ -190,27 +191,27 @@ Influence influence(const FrameRun& run, const Package& p, const DepositSite& si
         return openvdb::CoordBBox(openvdb::Coord::floor((site.surfacePoint - Vec3d(reach)) / dx),
                                   openvdb::Coord::floor((site.surfacePoint + Vec3d(reach)) / dx) + openvdb::Coord(1));
     };
-    return {box(4.0 * domain + band + 2.0 * dx), box(2.0 * domain + band + 3.0 * dx)};
+    const double shape = 2.0 * domain + band;
+    return {box(std::max(shape, domain + 10.0 * dx) + 2.0 * dx), box(std::max(shape, domain + 3.0 * dx) + 2.0 * dx)};
 }
 
-/// Each deposit goes one wave after the latest earlier deposit it conflicts with: one writes where the
-/// other reads (the later one's plan would miss the earlier one's raise, or the earlier one's remainder,
-/// lifted after the whole wave, would see the later one's). So a wave's deposits never read each other's
-/// voxels, and each still sees every earlier deposit it could see in package order: the waves give the
-/// result of applying the deposits one by one. Two regions that only read the same voxels do not
-/// conflict: a wave on the Figure 12 buildings holds 2.33 deposits where testing reads against reads
-/// gave 1.89 (Figure 9's sphere 1.14, was 1.06), the snow bit for bit the same. The schedule depends on the batch alone and no phase writes while another reads, so the snow is
-/// the same on any number of threads.
+/// Each deposit goes one wave after the latest earlier deposit that writes where it reads while it is
+/// planned. A wave's deposits are planned together on phi_D as the wave found it, then written and their
+/// remainders lifted one by one in package order (applyBatch): so each plan sees every earlier deposit
+/// it could see, and each remainder's lift sees exactly the deposits before it. The waves give the result
+/// of applying the deposits one by one. Lifting a wave's remainders together after all its writes (as
+/// before) made a deposit conflict wherever its remainder's lift (three domain radii) could reach
+/// another's writes too: a wave on the Figure 12 buildings held 2.33 deposits (1.89 when any two
+/// regions that met conflicted), on the Figure 9 sphere 1.14; now 3.31 and 1.47 (the demo scene 3.19),
+/// the snow bit for bit the same. The schedule depends on the batch alone and no phase writes while another
+/// reads, so the snow is the same on any number of threads.
 int assignWaves(std::vector<ScheduledDeposit>& deposits)
 {
     int waves = 0;
     for (std::size_t i = 0; i < deposits.size(); ++i) {
         int wave = 0;
-        const Influence& mine = deposits[i].region;
         for (std::size_t j = 0; j < i; ++j) {
-            const Influence& other = deposits[j].region;
-            if (deposits[j].wave >= wave &&
-                (other.writes.hasOverlap(mine.reads) || other.reads.hasOverlap(mine.writes))) {
+            if (deposits[j].wave >= wave && deposits[j].region.writes.hasOverlap(deposits[i].region.planReads)) {
                 wave = deposits[j].wave + 1;
             }
         }
@@ -234,8 +235,8 @@ struct ChangedVoxels
 };
 
 /// Apply a batch's outcomes as in package order, then queue remainders in package order. Per wave: plan
-/// the raises in parallel (reads only), write them serially (tree topology is not thread-safe), then
-/// lift the remainders to the raised surface in parallel (reads only).
+/// the raises in parallel (reads only), then write each (tree topology is not thread-safe) and lift its
+/// remainder to the raised surface, in package order.
 void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vector<TraceOutcome>& outcomes,
                 ChangedVoxels& changed)
 {
@@ -267,14 +268,13 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
             wave[k]->plan = planPackage(run, batch[wave[k]->index], wave[k]->site);
         });
-        for (const ScheduledDeposit* d : wave) applyPlan(run.surface, d->plan.layer ? changed.layers : changed.deposits, d->plan);
-        tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
-            ScheduledDeposit& d = *wave[k];
+        for (ScheduledDeposit* d : wave) {
+            applyPlan(run.surface, d->plan.layer ? changed.layers : changed.deposits, d->plan);
             PathAudit audit(run.context.solid, run.context.voxelSize);
-            d.lowest = remainderStart(run, d.site, audit);
-            d.crossings = audit.crossings();
-            d.plan.writes = {};  // done with: free it now
-        });
+            d->lowest = remainderStart(run, d->site, audit);
+            d->crossings = audit.crossings();
+            d->plan.writes = {};  // done with: free it now
+        }
     }
     for (const ScheduledDeposit& d : deposits) {
         const Package& p = batch[d.index];

@@ -143,13 +143,13 @@ std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceCon
     return outcomes;
 }
 
-/// One deposit of a batch, scheduled in a wave of deposits whose regions are disjoint.
 /// Where a deposit's plan may read phi_D and where it may write it (planReads holds writes).
 struct Influence
 {
     openvdb::CoordBBox planReads, writes;
 };
 
+/// One deposit of a batch, scheduled in a wave of deposits none of which writes where another's plan reads.
 struct ScheduledDeposit
 {
     std::size_t index = 0;     ///< in the batch
@@ -203,8 +203,8 @@ Influence influence(const FrameRun& run, const Package& p, const DepositSite& si
 /// before) made a deposit conflict wherever its remainder's lift (three domain radii) could reach
 /// another's writes too: a wave on the Figure 12 buildings held 2.33 deposits (1.89 when any two
 /// regions that met conflicted), on the Figure 9 sphere 1.14; now 3.31 and 1.47 (the demo scene 3.19),
-/// the snow bit for bit the same. The schedule depends on the batch alone and no phase writes while another
-/// reads, so the snow is the same on any number of threads.
+/// the snow bit for bit the same. The schedule depends on the batch alone and no phase writes while
+/// another reads, so the snow is the same on any number of threads.
 int assignWaves(std::vector<ScheduledDeposit>& deposits)
 {
     int waves = 0;

@@ -140,6 +140,18 @@ def parse_frames(text: str, option: str = "--frames") -> tuple[int, int]:
     return first, last
 
 
+class _Snapshot(NamedTuple):
+    """A frame's grids and figures, copied out of the simulation to be written while it runs on."""
+    frame: int
+    surface: Any
+    solid: Any
+    snow: Any
+    wind: list
+    carry: float
+    stats: dict
+    timings: dict
+
+
 @dataclass
 class BakeResult:
     first: int
@@ -524,11 +536,16 @@ class Bake:
         if self.estimate is not None:
             self._emit("estimate", 0, last, message=self.estimate.summary())
 
-    def _write_frame(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> None:
-        t0 = time.perf_counter()
+    def _snapshot(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> "_Snapshot":
+        """What frame ``frame``'s files hold, copied out of ``sim`` (which may then run the next frame)."""
         surface, solid, snow = sim.surface, sim.solid, sim.snow_layer()
         surface.name, solid.name, snow.name = "surface", "solid", "snow"
-        carry = float(sim.emission_carry)
+        return _Snapshot(frame, surface, solid, snow, sim.wind_state(), float(sim.emission_carry), dict(stats),
+                         dict(timings))
+
+    def _write_frame(self, snap: "_Snapshot") -> None:
+        t0 = time.perf_counter()
+        frame, stats, carry = snap.frame, snap.stats, snap.carry
         meta: dict[str, Any] = {"frame": int(frame), "emission_carry": carry, "scene_digest": self.digest,
                                 "half_width": float(self.half_width)}
         for k, v in _compared(self.settings).items():
@@ -537,24 +554,82 @@ class Bake:
         for k, v in stats.items():
             if _scalar(v):
                 meta[f"stat_{k}"] = v
-        for k, v in timings.items():
+        for k, v in snap.timings.items():
             meta[f"time_{k}"] = float(v)
         # The wind field's state goes in a file of its own, so Blender's Volume object shows the snow
         # grids alone; a resumed bake warm-starts its next wind solve from it exactly as this one would.
-        wind = sim.wind_state()
         files = {}
-        if wind:
-            _core.write_vdb(frame_path(self.directory, frame, "wind.vdb"), wind, {"frame": int(frame)})
+        if snap.wind:
+            _core.write_vdb(frame_path(self.directory, frame, "wind.vdb"), snap.wind, {"frame": int(frame)})
             files["wind.vdb"] = cache_files.file_binding(frame_path(self.directory, frame, "wind.vdb"))
-        _core.write_vdb(frame_path(self.directory, frame, "vdb"), [surface, solid, snow], meta)
+        _core.write_vdb(frame_path(self.directory, frame, "vdb"), [snap.surface, snap.solid, snap.snow], meta)
         files["vdb"] = cache_files.file_binding(frame_path(self.directory, frame, "vdb"))
-        timings = dict(timings, write_seconds=time.perf_counter() - t0)
+        timings = dict(snap.timings, write_seconds=time.perf_counter() - t0)
         _write_json_atomic(frame_path(self.directory, frame, "json"), {
             "format": FORMAT, "version": FORMAT_VERSION, "frame": int(frame), "settings": _compared(self.settings),
             "statistics": dict(stats), "timings": timings, "emission_carry": carry,
             "scene_digest": self.digest, "half_width": self.half_width, "files": files,
             "snowbuild_version": _core.__version__,
         })
+
+    def _write_while_running(self, sim: Any, pending: Optional["_Snapshot"], last: int,
+                             result: "BakeResult") -> tuple[Mapping[str, Any], float]:
+        """Run sim's next frame in a thread of its own (the engine releases the GIL) while frame ``pending``
+        is written and reported from this one, so a frame costs its run rather than its run and its write
+        (on the demo scene a write took 0.06-0.11 s of a 0.2-0.4 s frame). Returns the new frame's stats and
+        run time. A failed write waits for the frame to end (it is then dropped) and is raised, Ctrl-C cancels
+        it first; a frame's own error (Cancelled) is raised once the write is done, so every frame run before
+        it is on disk."""
+        outcome: dict[str, Any] = {}
+        done = threading.Event()
+
+        def run() -> None:
+            t0 = time.perf_counter()
+            try:
+                outcome["stats"] = sim.run_frame(self.interrupter)
+            except BaseException as error:  # noqa: BLE001  (raised below, on the bake's own thread)
+                outcome["error"] = error
+            outcome["seconds"] = time.perf_counter() - t0
+            done.set()
+
+        threading.Thread(target=run, name="snowbuild-frame", daemon=True).start()
+        try:
+            if pending is not None:
+                self._report_written(pending, last, result)
+        except KeyboardInterrupt:
+            if self.interrupter is not None:  # the frame running is not wanted either
+                self.interrupter.cancel()
+            raise
+        finally:
+            self._wait_for(done)
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["stats"], outcome["seconds"]
+
+    def _wait_for(self, done: threading.Event) -> None:
+        """Wait until the frame's thread is done, even through Ctrl-C (which cancels the frame, and is raised
+        once it has stopped): the engine must never be left running under a caller that has moved on."""
+        interrupted = None
+        while True:
+            try:
+                while not done.wait(0.1):  # an Event: a Thread.join() interrupted by Ctrl-C may return early
+                    pass
+                break
+            except KeyboardInterrupt as error:
+                interrupted = error
+                if self.interrupter is not None:
+                    self.interrupter.cancel()
+        if interrupted is not None:
+            raise interrupted
+
+    def _report_written(self, snap: "_Snapshot", last: int, result: "BakeResult") -> None:
+        self._write_frame(snap)
+        result.written.append(snap.frame)
+        if snap.frame == 0:
+            self._emit("frame", 0, last, snap.timings["scan_seconds"], {"active_voxels": snap.solid.active_voxel_count},
+                       message="scene scan-converted")
+        else:
+            self._emit("frame", snap.frame, last, snap.timings["frame_seconds"], snap.stats)
 
     def run(self, first: int = 1, last: Optional[int] = None) -> BakeResult:
         """Make frames first..last exist in the directory (last defaults to settings['frames']).
@@ -613,6 +688,7 @@ class Bake:
                 sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind,
                                                no_stick=self._no_stick())
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
+                pending = None
             else:
                 frame = 0
                 self._report_estimate(last)
@@ -627,18 +703,15 @@ class Bake:
                 solid.name = "solid"
                 sim = _core.Simulation(solid, settings, no_stick=no_stick)
                 scan_s = time.perf_counter() - t0
-                self._write_frame(sim, 0, {}, {"scan_seconds": scan_s})
-                result.written.append(0)
-                self._emit("frame", 0, last, scan_s, {"active_voxels": solid.active_voxel_count},
-                           message="scene scan-converted")
+                pending = self._snapshot(sim, 0, {}, {"scan_seconds": scan_s})
                 frame = 1
+            # Each frame is written while the next one runs; the last is written after it.
             for frame in range(frame, last + 1):
-                t0 = time.perf_counter()
-                stats = sim.run_frame(self.interrupter)
-                run_s = time.perf_counter() - t0
-                self._write_frame(sim, frame, stats, {"frame_seconds": run_s})
-                result.written.append(frame)
-                self._emit("frame", frame, last, run_s, stats)
+                stats, run_s = self._write_while_running(sim, pending, last, result)
+                pending = self._snapshot(sim, frame, stats, {"frame_seconds": run_s})
+            frame = last + 1
+            if pending is not None:
+                self._report_written(pending, last, result)
         except _core.Cancelled:
             result.canceled, result.canceled_at = True, frame
             result.message = f"canceled at frame {frame}"

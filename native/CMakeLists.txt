@@ -9,6 +9,7 @@ add_library(snowengine STATIC
   engine/src/Buildup.cc
   engine/src/DepositRule.cc
   engine/src/Deposit.cc
+  engine/src/MaskedReinitializer.cc
   engine/src/PackageTracer.cc
   engine/src/SurfacePath.cc
   engine/src/PressureMultigrid.cc

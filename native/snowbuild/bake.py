@@ -140,6 +140,29 @@ def parse_frames(text: str, option: str = "--frames") -> tuple[int, int]:
     return first, last
 
 
+class _InThread:
+    """work() run in a thread of its own, its value or its exception handed over by result() once done is
+    set: the bake's thread watches the interrupter (the scan conversion) or writes (the frames) meanwhile."""
+
+    def __init__(self, name: str, work: Callable[[], Any], daemon: bool = False):
+        self.done = threading.Event()
+        self._outcome: dict[str, Any] = {}
+
+        def run() -> None:
+            try:
+                self._outcome["value"] = work()
+            except BaseException as error:  # noqa: BLE001  (handed to the bake's thread)
+                self._outcome["error"] = error
+            finally:
+                self.done.set()
+        threading.Thread(target=run, name=name, daemon=daemon).start()
+
+    def result(self) -> Any:
+        if "error" in self._outcome:
+            raise self._outcome["error"]
+        return self._outcome["value"]
+
+
 class _Snapshot(NamedTuple):
     """A frame's grids and figures, copied out of the simulation to be written while it runs on."""
     frame: int
@@ -483,28 +506,16 @@ class Bake:
         args = (self.meshes, self.settings["voxel_size"], self.half_width)
         if self.interrupter is None:
             return _core.scan_convert(*args), self._no_stick()
-        outcome: dict[str, Any] = {}
-        done = threading.Event()
-
-        def convert() -> None:
-            try:
-                outcome["solid"] = _core.scan_convert(*args, interrupter=self.interrupter)
-                outcome["no_stick"] = self._no_stick()
-            except BaseException as error:  # noqa: BLE001  (handed to the bake's thread)
-                outcome["error"] = error
-            finally:
-                done.set()
-        threading.Thread(target=convert, name="snowbuild-scan").start()
+        scan = _InThread("snowbuild-scan",
+                         lambda: (_core.scan_convert(*args, interrupter=self.interrupter), self._no_stick()))
         try:
-            while not done.wait(SCAN_POLL):
+            while not scan.done.wait(SCAN_POLL):
                 if self.interrupter.canceled:
                     raise _core.Cancelled("canceled during the scan conversion")
         except BaseException:
             self.interrupter.cancel()  # Ctrl-C in this thread, say: the conversion stops too
             raise
-        if "error" in outcome:
-            raise outcome["error"]
-        return outcome["solid"], outcome["no_stick"]
+        return scan.result()
 
     def _estimate_scan(self) -> Any:
         """The estimate's scan conversion of these meshes, where it was the bake's own (the same voxel size
@@ -580,19 +591,12 @@ class Bake:
         run time. A failed write waits for the frame to end (it is then dropped) and is raised, Ctrl-C cancels
         it first; a frame's own error (Cancelled) is raised once the write is done, so every frame run before
         it is on disk."""
-        outcome: dict[str, Any] = {}
-        done = threading.Event()
-
-        def run() -> None:
+        def timed_frame() -> tuple[Mapping[str, Any], float]:
             t0 = time.perf_counter()
-            try:
-                outcome["stats"] = sim.run_frame(self.interrupter)
-            except BaseException as error:  # noqa: BLE001  (raised below, on the bake's own thread)
-                outcome["error"] = error
-            outcome["seconds"] = time.perf_counter() - t0
-            done.set()
+            stats = sim.run_frame(self.interrupter)
+            return stats, time.perf_counter() - t0
 
-        threading.Thread(target=run, name="snowbuild-frame", daemon=True).start()
+        running = _InThread("snowbuild-frame", timed_frame, daemon=True)
         try:
             if pending is not None:
                 self._report_written(pending, last, result)
@@ -601,10 +605,8 @@ class Bake:
                 self.interrupter.cancel()
             raise
         finally:
-            self._wait_for(done)
-        if "error" in outcome:
-            raise outcome["error"]
-        return outcome["stats"], outcome["seconds"]
+            self._wait_for(running.done)
+        return running.result()
 
     def _wait_for(self, done: threading.Event) -> None:
         """Wait until the frame's thread is done, even through Ctrl-C (which cancels the frame, and is raised

@@ -360,16 +360,20 @@ def extend_frames(scene, last):
 PREVIEW_VOXELS = 3.0
 
 
+def brings_snow(event):
+    """Whether a bake's Progress brings frames to show: a frame from 1 on, or a resumed or finished cache.
+    Frame 0 is the scene before any snow: nothing to see yet, and in a viewport drawn in software the
+    redraws that taking it in sets off (the anti-aliasing's eight) took the CPU from frame 1's bake."""
+    return event.kind in ("resume", "up_to_date") or (event.kind == "frame" and event.frame >= 1)
+
+
 def apply_progress(scene, events, shown):
     """Bring the scene up to date with a bake's Progress values; returns whether the objects exist now.
 
     ``shown`` says whether this bake has made its objects yet: the first frame it reports makes them
     (with a new datablock), later frames only extend the sequence.
     """
-    # Frame 0 is the scene before any snow: nothing to see yet, and in a viewport drawn in software the
-    # redraws that taking it in sets off (the anti-aliasing's eight) took the CPU from frame 1's bake.
-    last = max((e.frame for e in events if e.kind in ("resume", "up_to_date") or (e.kind == "frame" and e.frame >= 1)),
-               default=None)
+    last = max((e.frame for e in events if brings_snow(e)), default=None)
     if last is None:
         return shown
     if shown:

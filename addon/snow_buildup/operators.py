@@ -164,7 +164,8 @@ class SNOW_BUILDUP_OT_accumulate(bpy.types.Operator):
                 except USER_ERRORS as error:  # the bake goes on; the frames stay on disk
                     self._display_failed = True
                     self.report({"WARNING"}, f"Snow: cannot show the baked frames: {error}")
-                if any(e.kind == "frame" and e.frame >= 1 for e in events) and not self._job.finished.is_set():
+                shown_frame = any(e.kind == "frame" and baking.brings_snow(e) for e in events)
+                if shown_frame and not self._job.finished.is_set():
                     self._job.hold()  # until the next tick: Blender takes the new frame in at full speed
             if self._job.finished.is_set():
                 self._end_modal(context)

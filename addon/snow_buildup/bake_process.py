@@ -54,13 +54,13 @@ def prestart():
     demo scene's first frame in Xvfb) overlap the operator's estimate; the next take_prestarted() gets it.
     Called on Blender's main thread, which outlives any worker (see WorkerProcess). Where no interpreter
     starts, nothing: the bake then finds that out as it would have."""
+    global _spare
     discard_prestarted()
     for interpreter in interpreters():
         try:
             process = WorkerProcess(interpreter)
         except WorkerUnavailable:
             continue
-        global _spare
         with _spare_lock:
             _spare = (interpreter, process)
         return

@@ -213,14 +213,7 @@ def test_a_failed_json_write_leaves_no_file_and_names_the_path(tmp_path, monkeyp
     assert os.listdir(tmp_path) == []
 
 
-def _frame_threads():
-    return [t for t in threading.enumerate() if t.name == "snowbuild-frame"]
-
-
-def test_a_write_that_fails_while_the_next_frame_runs_stops_the_bake_with_the_frames_before_it(tmp_path,
-                                                                                                monkeypatch):
-    # Each frame is written while the next one runs: a failed write must wait for that frame, drop it, and
-    # leave every frame before it whole.
+def test_a_failed_frame_write_stops_the_bake_with_every_frame_before_it_whole(tmp_path, monkeypatch):
     original = bake.Bake._write_frame
 
     def full_disk_at_frame_2(self, snap):
@@ -232,27 +225,8 @@ def test_a_write_that_fails_while_the_next_frame_runs_stops_the_bake_with_the_fr
     out = tmp_path / "cache"
     with pytest.raises(OSError, match="No space left"):
         bake.Bake.from_scene(scene.load_scene(SCENE), out).run(1, 3)
-    assert not _frame_threads(), "a frame still runs after the bake raised"
     assert readable_frames(out) == [0, 1]
     assert bake.cached_frames(out) == 1
-
-
-def test_ctrl_c_during_a_write_cancels_the_running_frame_and_is_raised_once_it_stopped(tmp_path, monkeypatch):
-    original = bake.Bake._write_frame
-    interrupter = snowbuild.Interrupter()
-
-    def interrupted_at_frame_1(self, snap):
-        if snap.frame == 1:
-            raise KeyboardInterrupt
-        return original(self, snap)
-
-    monkeypatch.setattr(bake.Bake, "_write_frame", interrupted_at_frame_1)
-    out = tmp_path / "cache"
-    with pytest.raises(KeyboardInterrupt):
-        bake.Bake.from_scene(scene.load_scene(SCENE), out, interrupter=interrupter).run(1, 3)
-    assert not _frame_threads(), "a frame still runs after Ctrl-C was raised"
-    assert interrupter.canceled
-    assert readable_frames(out) == [0]
 
 
 def slab(lo, hi, name):

@@ -142,9 +142,9 @@ def parse_frames(text: str, option: str = "--frames") -> tuple[int, int]:
 
 class _InThread:
     """work() run in a thread of its own, its value or its exception handed over by result() once done is
-    set: the bake's thread watches the interrupter (the scan conversion) or writes (the frames) meanwhile."""
+    set: the bake's thread watches the interrupter meanwhile (the scan conversion)."""
 
-    def __init__(self, name: str, work: Callable[[], Any], daemon: bool = False):
+    def __init__(self, name: str, work: Callable[[], Any]):
         self.done = threading.Event()
         self._outcome: dict[str, Any] = {}
 
@@ -155,7 +155,7 @@ class _InThread:
                 self._outcome["error"] = error
             finally:
                 self.done.set()
-        threading.Thread(target=run, name=name, daemon=daemon).start()
+        threading.Thread(target=run, name=name).start()
 
     def result(self) -> Any:
         if "error" in self._outcome:
@@ -164,7 +164,7 @@ class _InThread:
 
 
 class _Snapshot(NamedTuple):
-    """A frame's grids and figures, copied out of the simulation to be written while it runs on."""
+    """A frame's grids and figures, copied out of the simulation to be written."""
     frame: int
     surface: Any
     solid: Any
@@ -548,7 +548,7 @@ class Bake:
             self._emit("estimate", 0, last, message=self.estimate.summary())
 
     def _snapshot(self, sim: Any, frame: int, stats: Mapping[str, Any], timings: dict[str, float]) -> "_Snapshot":
-        """What frame ``frame``'s files hold, copied out of ``sim`` (which may then run the next frame)."""
+        """What frame ``frame``'s files hold, copied out of ``sim``."""
         surface, solid, snow = sim.surface, sim.solid, sim.snow_layer()
         surface.name, solid.name, snow.name = "surface", "solid", "snow"
         return _Snapshot(frame, surface, solid, snow, sim.wind_state(), float(sim.emission_carry), dict(stats),
@@ -582,47 +582,6 @@ class Bake:
             "scene_digest": self.digest, "half_width": self.half_width, "files": files,
             "snowbuild_version": _core.__version__,
         })
-
-    def _write_while_running(self, sim: Any, pending: Optional["_Snapshot"], last: int,
-                             result: "BakeResult") -> tuple[Mapping[str, Any], float]:
-        """Run sim's next frame in a thread of its own (the engine releases the GIL) while frame ``pending``
-        is written and reported from this one, so a frame costs its run rather than its run and its write
-        (on the demo scene a write took 0.06-0.11 s of a 0.2-0.4 s frame). Returns the new frame's stats and
-        run time. A failed write waits for the frame to end (it is then dropped) and is raised, Ctrl-C cancels
-        it first; a frame's own error (Cancelled) is raised once the write is done, so every frame run before
-        it is on disk."""
-        def timed_frame() -> tuple[Mapping[str, Any], float]:
-            t0 = time.perf_counter()
-            stats = sim.run_frame(self.interrupter)
-            return stats, time.perf_counter() - t0
-
-        running = _InThread("snowbuild-frame", timed_frame, daemon=True)
-        try:
-            if pending is not None:
-                self._report_written(pending, last, result)
-        except KeyboardInterrupt:
-            if self.interrupter is not None:  # the frame running is not wanted either
-                self.interrupter.cancel()
-            raise
-        finally:
-            self._wait_for(running.done)
-        return running.result()
-
-    def _wait_for(self, done: threading.Event) -> None:
-        """Wait until the frame's thread is done, even through Ctrl-C (which cancels the frame, and is raised
-        once it has stopped): the engine must never be left running under a caller that has moved on."""
-        interrupted = None
-        while True:
-            try:
-                while not done.wait(0.1):  # an Event: a Thread.join() interrupted by Ctrl-C may return early
-                    pass
-                break
-            except KeyboardInterrupt as error:
-                interrupted = error
-                if self.interrupter is not None:
-                    self.interrupter.cancel()
-        if interrupted is not None:
-            raise interrupted
 
     def _report_written(self, snap: "_Snapshot", last: int, result: "BakeResult") -> None:
         self._write_frame(snap)
@@ -690,7 +649,6 @@ class Bake:
                 sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind,
                                                no_stick=self._no_stick())
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
-                pending = None
             else:
                 frame = 0
                 self._report_estimate(last)
@@ -705,15 +663,13 @@ class Bake:
                 solid.name = "solid"
                 sim = _core.Simulation(solid, settings, no_stick=no_stick)
                 scan_s = time.perf_counter() - t0
-                pending = self._snapshot(sim, 0, {}, {"scan_seconds": scan_s})
+                self._report_written(self._snapshot(sim, 0, {}, {"scan_seconds": scan_s}), last, result)
                 frame = 1
-            # Each frame is written while the next one runs; the last is written after it.
             for frame in range(frame, last + 1):
-                stats, run_s = self._write_while_running(sim, pending, last, result)
-                pending = self._snapshot(sim, frame, stats, {"frame_seconds": run_s})
-            frame = last + 1
-            if pending is not None:
-                self._report_written(pending, last, result)
+                t0 = time.perf_counter()
+                stats = sim.run_frame(self.interrupter)
+                run_s = time.perf_counter() - t0
+                self._report_written(self._snapshot(sim, frame, stats, {"frame_seconds": run_s}), last, result)
         except _core.Cancelled:
             result.canceled, result.canceled_at = True, frame
             result.message = f"canceled at frame {frame}"

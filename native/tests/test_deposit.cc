@@ -109,7 +109,7 @@ TEST(Deposit, MaskedReinitializationReachesOnlyNearTheZeroCrossing)
     openvdb::MaskGrid changedWhole(false);
     changedWhole.tree().topologyUnion(changed.tree());
     const std::size_t nearVoxels = MaskedReinitializer(*near)(*near, changed);
-    const std::size_t wholeVoxels = MaskedReinitializer(*whole, 3, 1e30)(*whole, changedWhole);
+    const std::size_t wholeVoxels = MaskedReinitializer(*whole, {3, ReinitStepping::Euler, 1e30})(*whole, changedWhole);
     EXPECT_LT(nearVoxels, wholeVoxels * 3 / 4);
     const float reach = float(kReinitReachVoxels * kVoxel);
     double worst = 0.0;
@@ -165,7 +165,7 @@ TEST(Deposit, DrapedLayerFollowsACurvedSurfaceAndAddsWhatItMeasures)
     const float flank = at(*surface, openvdb::Vec3d(0.2, 0, 0));
     openvdb::MaskGrid changed(false);
     applyPlan(*surface, changed, plan);
-    MaskedReinitializer(*surface, kLayerReinitIterations, kLayerReinitReachVoxels)(*surface, changed);
+    MaskedReinitializer(*surface, kLayerReinit)(*surface, changed);
     // The top rises by F(0) = (1 - alpha / 2) h; the volume OpenVDB measures is what the layer measured.
     EXPECT_NEAR(at(*surface, openvdb::Vec3d(0, 0, 0.2 + 0.6 * height)), 0.0, 0.5 * kLayerVoxel);
     EXPECT_NEAR(levelSetVolume(*surface) - before, measured, 0.03 * measured);

@@ -223,7 +223,7 @@ int assignWaves(std::vector<ScheduledDeposit>& deposits)
 
 /// What a buffer of deposits changed, for the re-initialization: the voxels written by deposits of F_s
 /// and those written by draped layers, which are re-initialized further from the crossing (see
-/// kLayerReinitReachVoxels).
+/// kLayerReinit).
 struct ChangedVoxels
 {
     explicit ChangedVoxels(const openvdb::FloatGrid& surface) : deposits(false), layers(false)
@@ -500,8 +500,8 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     std::vector<Package> batch;
     std::int64_t pending = 0;
     ChangedVoxels changed(*work);
-    MaskedReinitializer reinitialize(*work);
-    MaskedReinitializer reinitializeLayers(*work, kLayerReinitIterations, kLayerReinitReachVoxels);
+    MaskedReinitializer reinitialize(*work, kDepositReinit);
+    MaskedReinitializer reinitializeLayers(*work, kLayerReinit);
     while (!run.queue.empty()) {
         const std::size_t n = std::min<std::size_t>(run.queue.size(), std::size_t(mSettings.bufferSize));
         batch.assign(run.queue.begin(), run.queue.begin() + std::ptrdiff_t(n));

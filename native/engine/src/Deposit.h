@@ -37,7 +37,7 @@ struct DepositPlan
 {
     std::vector<std::pair<openvdb::Coord, float>> writes;
     double added = 0.0;  ///< m^3, measured on phi_D with a one-voxel smeared Heaviside before and after
-    bool layer = false;  ///< a DrapedLayer's: re-initialized as far as kLayerReinitReachVoxels
+    bool layer = false;  ///< a DrapedLayer's: re-initialized as kLayerReinit says
 };
 
 /// Plan the union of phi_D with the deposit solid, writing only voxels within the band of the new

@@ -64,9 +64,9 @@ void keepNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi
 
 } // namespace
 
-MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations, double reachVoxels)
-    : mLocal(openvdb::FloatGrid::create(surface.background())), mIterations(iterations),
-      mReach(float(std::min(reachVoxels * surface.voxelSize()[0], double(std::numeric_limits<float>::max()))))
+MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, const ReinitOptions& options)
+    : mLocal(openvdb::FloatGrid::create(surface.background())), mOptions(options),
+      mReach(float(std::min(options.reachVoxels * surface.voxelSize()[0], double(std::numeric_limits<float>::max()))))
 {
     mLocal->setTransform(surface.transform().copy());
     mLocal->setGridClass(openvdb::GRID_LEVEL_SET);
@@ -110,7 +110,9 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     }
     openvdb::tools::LevelSetTracker<openvdb::FloatGrid, openvdb::util::NullInterrupter> tracker(*mLocal,
                                                                                               interrupter);
-    tracker.setNormCount(mIterations);
+    tracker.setTemporalScheme(mOptions.stepping == ReinitStepping::RungeKutta2 ? openvdb::math::TVD_RK2
+                                                                              : openvdb::math::TVD_RK1);
+    tracker.setNormCount(mOptions.steps);
     tracker.normalize(&changed.tree());
     throwIfCanceled(interrupter);
 
@@ -125,9 +127,9 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     return voxels;
 }
 
-std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations)
+std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const ReinitOptions& options)
 {
-    return MaskedReinitializer(surface, iterations)(surface, changed);
+    return MaskedReinitializer(surface, options)(surface, changed);
 }
 
 } // namespace snow::_internal

@@ -10,19 +10,44 @@
 
 namespace snow::_internal {
 
-/// The re-initialization of what draped layers changed: as far from the crossing as a layer's highest
-/// lowering plus the WENO stencil (a layer lowers phi_D by up to kHoldDrapeVoxels at once, and where it
-/// ends sideways, at a rim or a steepening, phi_D - t overstates the distance to the rim's new face), in
-/// twice the pseudo-time steps. On a 0.2 m ball on a ground (r = 8 cm, 1 cm voxels, 10 frames) the
-/// default's 3 voxels and 3 steps left 46,550 pairs of neighbours near the surface a voxel and a half or
-/// more apart, and OpenVDB's volume measure 14% over the volume sampled from the grid; 8 and 6 leave
-/// 3,907 and 4.6%.
-constexpr double kLayerReinitReachVoxels = 8.0;
-constexpr int kLayerReinitIterations = 6;
-
 /// How far from the zero crossing (in voxels) a re-initialization reaches by default: the WENO5
 /// stencil's width. Past it a deposit's union already leaves a distance (see MaskedReinitializer).
 constexpr double kReinitReachVoxels = 3.0;
+
+/// How a re-initialization steps in pseudo-time: OpenVDB's temporal schemes, each at the CFL number
+/// LevelSetTracker gives it.
+enum class ReinitStepping
+{
+    Euler,        ///< TVD_RK1: steps of 0.3 voxels, one gradient evaluation each
+    RungeKutta2,  ///< TVD_RK2: steps of 0.9 voxels, two gradient evaluations each
+};
+
+/// What one re-initialization does: how many steps, of which kind, on the changed voxels within how many
+/// voxels of the zero crossing (infinity: every changed voxel).
+struct ReinitOptions
+{
+    int steps = 3;
+    ReinitStepping stepping = ReinitStepping::Euler;
+    double reachVoxels = kReinitReachVoxels;
+};
+
+/// What F_s deposits changed: 3 Euler steps (0.9 voxels of pseudo-time) within the stencil's width. Not
+/// one RK2 step, which reaches the same pseudo-time for 2 evaluations instead of 3: with it, the seams
+/// between deposits left pits a voxel wide down to the ground, where packages slid back and forth until
+/// out of steps (2 packages over 8 seeds of the block-canopy scene in test_roles, none with Euler steps).
+constexpr ReinitOptions kDepositReinit{3, ReinitStepping::Euler, kReinitReachVoxels};
+
+/// What draped layers changed: as far from the crossing as a layer's highest lowering plus the WENO
+/// stencil (a layer lowers phi_D by up to kHoldDrapeVoxels at once, and where it ends sideways, at a rim
+/// or a steepening, phi_D - t overstates the distance to the rim's new face), for twice the pseudo-time.
+/// On a 0.2 m ball on a ground (r = 8 cm, 1 cm voxels, 10 frames) the deposits' 3 voxels and 3 steps
+/// left 46,550 pairs of neighbours near the surface a voxel and a half or more apart, and OpenVDB's
+/// volume measure 14% over the volume sampled from the grid; 8 voxels and 1.8 voxels of pseudo-time
+/// leave 3,907 and 4.6%. That pseudo-time is taken in 2 RK2 steps, not 6 Euler steps: 4 gradient
+/// evaluations instead of 6. On that ball with 1 cm of snowfall a frame, the frames' re-initialization
+/// took 0.59 s instead of 0.72 s, and OpenVDB's measure came out 5.48% over the volume sampled from the
+/// grid (5.43% with Euler steps); test_roles' canopies leave no package stuck with either.
+constexpr ReinitOptions kLayerReinit{2, ReinitStepping::RungeKutta2, 8.0};
 
 /// Re-initializes (solves |grad phi| = 1 for) only the voxels a batch of deposits changed, grown by one
 /// voxel, that lie within a reach of the zero crossing. Keeps its scratch grid from call to call: a
@@ -36,24 +61,23 @@ constexpr double kReinitReachVoxels = 3.0;
 class MaskedReinitializer
 {
 public:
-    /// For level sets with @a surface's transform and background; @a reachVoxels bounds the
-    /// re-initialized voxels to |phi| <= reachVoxels * dx (infinity: every changed voxel).
-    explicit MaskedReinitializer(const openvdb::FloatGrid& surface, int iterations = 3,
-                                 double reachVoxels = kReinitReachVoxels);
+    /// For level sets with @a surface's transform and background.
+    explicit MaskedReinitializer(const openvdb::FloatGrid& surface, const ReinitOptions& options = kDepositReinit);
 
     /// Re-initialize the voxels of @a surface in @a changed (which is grown and clipped in place) with
-    /// the pseudo-time steps given at construction; returns the number of voxels re-initialized. Throws
+    /// the steps given at construction; returns the number of voxels re-initialized. Throws
     /// Cancelled, with @a surface part-way re-initialized, when @a interrupter was canceled.
     std::size_t operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
                            Interrupter* interrupter = nullptr);
 
 private:
     openvdb::FloatGrid::Ptr mLocal;
-    int mIterations;
+    ReinitOptions mOptions;
     float mReach;  ///< world units
 };
 
 /// One MaskedReinitializer call, for a single batch.
-std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, int iterations = 3);
+std::size_t reinitializeChanged(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
+                                const ReinitOptions& options = kDepositReinit);
 
 } // namespace snow::_internal

@@ -2,7 +2,6 @@
 
 #include "snow/AngleOfRepose.h"
 
-#include <openvdb/tools/Dense.h>
 #include <openvdb/tools/Interpolation.h>
 
 #include <tbb/blocked_range.h>
@@ -210,12 +209,25 @@ __attribute__((noinline)) float DrapedLayer::Window::Reader::outside(const openv
     return grid.getValue(ijk);
 }
 
-DrapedLayer::Window::Window(const openvdb::FloatGrid& grid, const Box& box) : mBox(box), mValues(box.size())
+DrapedLayer::Window::Window(const openvdb::FloatGrid& grid, const Box& box)
 {
-    // Layout ZYX (z fastest) is Box::at's.
-    openvdb::tools::Dense<float, openvdb::tools::LayoutZYX> dense(
-        openvdb::CoordBBox(box.lo, box.lo + box.dim - openvdb::Coord(1)), mValues.data());
-    openvdb::tools::copyToDense(grid, dense);
+    static_assert(openvdb::FloatTree::LeafNodeType::LOG2DIM == 3, "Reader::getValue assumes 8^3 leaves");
+    const openvdb::Coord last = box.lo + box.dim - openvdb::Coord(1);
+    mBlocks = Box(openvdb::Coord(box.lo[0] >> 3, box.lo[1] >> 3, box.lo[2] >> 3),
+                  openvdb::Coord(last[0] >> 3, last[1] >> 3, last[2] >> 3));
+    mTable.resize(mBlocks.size());
+    auto acc = grid.getConstAccessor();
+    openvdb::Coord b;
+    for (b[0] = mBlocks.lo[0]; b[0] < mBlocks.lo[0] + mBlocks.dim[0]; ++b[0]) {
+        for (b[1] = mBlocks.lo[1]; b[1] < mBlocks.lo[1] + mBlocks.dim[1]; ++b[1]) {
+            for (b[2] = mBlocks.lo[2]; b[2] < mBlocks.lo[2] + mBlocks.dim[2]; ++b[2]) {
+                const openvdb::Coord origin(b[0] << 3, b[1] << 3, b[2] << 3);
+                Block& block = mTable[mBlocks.at(b)];
+                if (const auto* leaf = acc.probeConstLeaf(origin)) block.values = leaf->buffer().data();
+                else block.tile = acc.getValue(origin);
+            }
+        }
+    }
 }
 
 DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::FloatGrid& solid,
@@ -471,6 +483,9 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         }
     }
     for (Voxel& v : mVoxels) v.rim = cells[mBox.at(v.ijk)].highest;
+    // A block of tens of millions of voxels (42 million, 334 MB of cells, for a 0.4 m layer on the
+    // 512^3 bunny) is not kept: it would stay resident on every thread for the rest of the run.
+    if (cells.capacity() * sizeof(Cell) > kKeptScratchBytes) std::vector<Cell>().swap(cells);
 }
 
 template<typename Body>

@@ -108,15 +108,19 @@ private:
         std::size_t size() const { return std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]); }
         openvdb::Coord lo, dim{0, 0, 0};
     };
-    /// A grid's values over a box, copied once: a layer reads each voxel near the surface dozens of
-    /// times. Read through reader(), which falls back on the grid outside the box. The two a layer
-    /// keeps (phi_D, phi_S) take 8 bytes a voxel of the box: about 8 MB for a 0.4 m layer at 1 cm.
+    /// A grid's values over a box, read straight from its leaves: a table of the box's leaf-sized
+    /// blocks, each the leaf's buffer or its tile's value, so a read is a table lookup, not a walk down
+    /// the tree (a sparse grid's accessors cost most of a layer's time). Read through reader(), which
+    /// falls back on the grid outside the box. It copies nothing: the dense copy it replaces took 4
+    /// bytes a voxel of the box for each of the two grids a layer reads, 360 MB for a 0.4 m layer on
+    /// the 512^3 bunny, as fast on Figure 10. The grid must not change while a window on it is in use.
     class Window
     {
     public:
         Window() = default;
         Window(const openvdb::FloatGrid& grid, const Box& box);
-        /// What the feet's samples and gradients read: getValue() of the copy, else of the grid.
+        /// What the feet's samples and gradients read: the grid's values, through the table inside the
+        /// box.
         struct Reader
         {
             using ValueType = float;
@@ -124,15 +128,25 @@ private:
             openvdb::FloatGrid::ConstAccessor grid;
             float getValue(const openvdb::Coord& ijk) const
             {
-                return window->mBox.contains(ijk) ? window->mValues[window->mBox.at(ijk)] : outside(ijk);
+                const openvdb::Coord b(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3);
+                const Window& w = *window;
+                if (!w.mBlocks.contains(b)) return outside(ijk);
+                const Block& block = w.mTable[w.mBlocks.at(b)];
+                return block.values ? block.values[((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7)] : block.tile;
             }
             float outside(const openvdb::Coord& ijk) const;  ///< out of line: keeps getValue() inlined
         };
         Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }
 
     private:
-        Box mBox;
-        std::vector<float> mValues;
+        /// One leaf-sized block: the leaf's values (LeafNode offsets, z fastest), else its tile's value.
+        struct Block
+        {
+            const float* values = nullptr;
+            float tile = 0.0f;
+        };
+        Box mBlocks;  ///< in block coordinates (voxel >> 3)
+        std::vector<Block> mTable;
     };
     /// How many voxels wider than the box the windows are (the feet lie within a layer's reach).
     static constexpr int kWindowMargin = 4;
@@ -142,6 +156,8 @@ private:
         std::vector<float> value;
         std::vector<std::uint8_t> on;
     };
+    /// The most scratch memory (bytes) a thread keeps from one layer to the next.
+    static constexpr std::size_t kKeptScratchBytes = std::size_t(64) << 20;
     /// How far inside the limit slope (degrees) a layer may rise.
     static constexpr double kRimMarginDeg = 5.0;
     void taperAtRims(const std::vector<openvdb::Coord>& rims);

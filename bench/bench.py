@@ -197,12 +197,14 @@ def table(records: list[dict]) -> str:
 
 
 def scaling_table(records: list[dict]) -> str:
-    head = ("| bunny | half width (voxels) | frames | deposits | per frame (s) | per deposit (ms) | "
-            "band voxels | re-init voxels per batch | of the band | snow layer voxels | snow layer + mesh (s) | peak MB |")
+    head = ("| bunny | half width (voxels) | frames | deposits | per frame (s) | trace · deposit · re-init a frame (s) | "
+            "per deposit (ms) | band voxels | re-init voxels per batch | of the band | snow layer voxels | "
+            "snow layer + mesh (s) | peak MB |")
     rows = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in records:
+        per_frame = " · ".join(f"{r['stages'][k] / max(r['frames'], 1):.3f}" for k in ("trace", "deposit", "reinit"))
         rows.append(f"| {r['resolution']}³ | {r['half_width']:.0f} | {r['frames']} | {r['deposits']} | "
-                    f"{r['seconds_per_frame']:.3f} | {1e3 * r['seconds_per_deposit']:.2f} | {r['active_voxels']} | "
+                    f"{r['seconds_per_frame']:.3f} | {per_frame} | {1e3 * r['seconds_per_deposit']:.2f} | {r['active_voxels']} | "
                     f"{r['reinit_voxels_per_batch']:.0f} | {100 * r['reinit_band_fraction']:.2f}% | "
                     f"{r['snow_layer_voxels']} | {r['stages']['mesh']:.2f} | {r['peak_rss_mb']:.0f} |")
     return "\n".join(rows) + "\n"

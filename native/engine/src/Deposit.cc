@@ -246,8 +246,8 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     mWidest = widest;
     // Every voxel the layer can touch has d < widest: the flood's, the Dijkstra's and the fast march's
     // bookkeeping live in a dense block round x_s (two voxels more for the neighbours read), and phi_D
-    // and phi_S are read from copies of a block a few voxels wider (feet, gradients), where a sparse
-    // grid's accessors cost most of a layer's time.
+    // and phi_S are read through windows on a block a few voxels wider (feet, gradients), where a
+    // sparse grid's accessors cost most of a layer's time.
     mBox = Box(openvdb::Coord::floor((surfacePoint - openvdb::Vec3d(widest)) / mDx) - openvdb::Coord(2),
                openvdb::Coord::floor((surfacePoint + openvdb::Vec3d(widest)) / mDx) + openvdb::Coord(3));
     const Box window(mBox.lo - openvdb::Coord(kWindowMargin), mBox.lo + mBox.dim + openvdb::Coord(kWindowMargin - 1));

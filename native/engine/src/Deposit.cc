@@ -222,9 +222,18 @@ DrapedLayer::Window::Window(const openvdb::FloatGrid& grid, const Box& box)
         for (b[1] = mBlocks.lo[1]; b[1] < mBlocks.lo[1] + mBlocks.dim[1]; ++b[1]) {
             for (b[2] = mBlocks.lo[2]; b[2] < mBlocks.lo[2] + mBlocks.dim[2]; ++b[2]) {
                 const openvdb::Coord origin(b[0] << 3, b[1] << 3, b[2] << 3);
-                Block& block = mTable[mBlocks.at(b)];
-                if (const auto* leaf = acc.probeConstLeaf(origin)) block.values = leaf->buffer().data();
-                else block.tile = acc.getValue(origin);
+                const float*& block = mTable[mBlocks.at(b)];
+                if (const auto* leaf = acc.probeConstLeaf(origin)) {
+                    block = leaf->buffer().data();
+                    continue;
+                }
+                const float tile = acc.getValue(origin);
+                auto same = std::find_if(mTiles.begin(), mTiles.end(), [&](const auto& t) { return t.first == tile; });
+                if (same == mTiles.end()) {
+                    mTiles.emplace_back(tile, std::vector<float>(openvdb::FloatTree::LeafNodeType::SIZE, tile));
+                    same = mTiles.end() - 1;
+                }
+                block = same->second.data();
             }
         }
     }

@@ -113,7 +113,8 @@ private:
     /// the tree (a sparse grid's accessors cost most of a layer's time). Read through reader(), which
     /// falls back on the grid outside the box. It copies nothing: the dense copy it replaces took 4
     /// bytes a voxel of the box for each of the two grids a layer reads, 360 MB for a 0.4 m layer on
-    /// the 512^3 bunny, as fast on Figure 10. The grid must not change while a window on it is in use.
+    /// the 512^3 bunny; Figure 10 runs within 3% of its time with them. The grid must not change while
+    /// a window on it is in use.
     class Window
     {
     public:
@@ -126,27 +127,23 @@ private:
             using ValueType = float;
             const Window* window;
             openvdb::FloatGrid::ConstAccessor grid;
-            float getValue(const openvdb::Coord& ijk) const
+            __attribute__((always_inline)) float getValue(const openvdb::Coord& ijk) const
             {
                 const openvdb::Coord b(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3);
                 const Window& w = *window;
                 if (!w.mBlocks.contains(b)) return outside(ijk);
-                const Block& block = w.mTable[w.mBlocks.at(b)];
-                return block.values ? block.values[((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7)] : block.tile;
+                return w.mTable[w.mBlocks.at(b)][((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7)];
             }
             float outside(const openvdb::Coord& ijk) const;  ///< out of line: keeps getValue() inlined
         };
         Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }
 
     private:
-        /// One leaf-sized block: the leaf's values (LeafNode offsets, z fastest), else its tile's value.
-        struct Block
-        {
-            const float* values = nullptr;
-            float tile = 0.0f;
-        };
         Box mBlocks;  ///< in block coordinates (voxel >> 3)
-        std::vector<Block> mTable;
+        /// Each block's values (LeafNode offsets, z fastest): its leaf's buffer, or a block of its
+        /// tile's value from mTiles (so a read never branches on which).
+        std::vector<const float*> mTable;
+        std::vector<std::pair<float, std::vector<float>>> mTiles;  ///< one block for each tile value met
     };
     /// How many voxels wider than the box the windows are (the feet lie within a layer's reach).
     static constexpr int kWindowMargin = 4;

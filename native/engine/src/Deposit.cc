@@ -1,10 +1,13 @@
 #include "Deposit.h"
 
+#include "BoxBits.h"
+
 #include "snow/AngleOfRepose.h"
 
 #include <openvdb/tools/Interpolation.h>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
@@ -297,7 +300,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
     auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
 
-    enum : std::uint8_t { kQueued = 1, kNear = 2, kCandidate = 4 };
+    enum : std::uint8_t { kQueued = 1, kNear = 2 };
     std::vector<std::uint8_t> state(mBox.size(), 0);
 
     // The free voxels near the surface joined to x_s through such voxels (never through the air, so
@@ -349,68 +352,42 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // counted it as surface): those within the reach whose nearest face (read off phi_S) lies against
     // a free voxel of the layer. The voxels of a wall nearer its other face keep their values: the
     // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
-    // directions, a box dilation done axis by axis) of a free voxel of the layer.
+    // directions, a box dilation done axis by axis on bits, BoxBits.h) of a free voxel of the layer.
     const int grow = int(std::ceil(reach / mDx));
-    const std::size_t strides[3] = {std::size_t(mBox.dim[1]) * std::size_t(mBox.dim[2]), std::size_t(mBox.dim[2]), 1};
-    for (int axis = 0; axis < 3; ++axis) {
-        const std::uint8_t from = axis == 0 ? kNear : kCandidate;
-        const int n = mBox.dim[axis], a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
-        const std::size_t step = strides[axis];
-        // Line by line (each its own: in parallel), a window of 2 grow + 1 voxels along the axis.
-        tbb::parallel_for(tbb::blocked_range<int>(0, mBox.dim[a1], 4), [&](const tbb::blocked_range<int>& r) {
-            std::vector<std::uint8_t> line(static_cast<std::size_t>(n));
-            for (int u = r.begin(); u != r.end(); ++u) {
-                for (int v = 0; v < mBox.dim[a2]; ++v) {
-                    const std::size_t first = std::size_t(u) * strides[a1] + std::size_t(v) * strides[a2];
-                    for (int t = 0; t < n; ++t) line[std::size_t(t)] = state[first + std::size_t(t) * step] & from;
-                    int last = -1 - grow;  // the last marked voxel up to t + grow
-                    for (int t = 0, ahead = 0; t < n; ++t) {
-                        for (; ahead < n && ahead <= t + grow; ++ahead) if (line[std::size_t(ahead)]) last = ahead;
-                        std::uint8_t& s = state[first + std::size_t(t) * step];
-                        s = last >= t - grow ? std::uint8_t(s | kCandidate) : std::uint8_t(s & ~kCandidate);
-                    }
-                }
-            }
-        });
-    }
-    // Tested in parallel by slabs of the box, then put in the sparse tree's order (that of the
-    // dilated mask this replaced), so the sums over mVoxels come out as they did.
+    BoxBits layer(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    for (const openvdb::Coord& ijk : near) layer.set(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2]);
+    const BoxBits candidates = layer.dilated(grow);
+    // Tested in parallel, then put in the sparse tree's order (that of the dilated mask this replaced),
+    // so the sums over mVoxels come out as they did.
     struct Under { openvdb::Coord ijk; float old; Foot foot; };
-    std::vector<std::vector<Under>> slabs(std::size_t(mBox.dim[0]));
-    tbb::parallel_for(tbb::blocked_range<int>(0, mBox.dim[0], 1), [&](const tbb::blocked_range<int>& r) {
-        auto phiAcc = mPhi.reader(surface);
-        auto obj = mObjects.reader(solid);
+    tbb::enumerable_thread_specific<std::vector<Under>> found;
+    tbb::enumerable_thread_specific<std::pair<decltype(mPhi.reader(surface)), decltype(mObjects.reader(solid))>> readers(
+        [&] { return std::make_pair(mPhi.reader(surface), mObjects.reader(solid)); });
+    candidates.forEachSet([&](int x, int y, int z) {
+        auto& [phiAcc, obj] = readers.local();
         auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
-        openvdb::Coord ijk;
-        for (int x = r.begin(); x != r.end(); ++x) {
-            ijk[0] = mBox.lo[0] + x;
-            for (ijk[1] = mBox.lo[1]; ijk[1] < mBox.lo[1] + mBox.dim[1]; ++ijk[1]) {
-                for (ijk[2] = mBox.lo[2]; ijk[2] < mBox.lo[2] + mBox.dim[2]; ++ijk[2]) {
-                    if (!(state[mBox.at(ijk)] & kCandidate)) continue;
-                    const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
-                    if (d >= widest || !isObject(ijk)) continue;
-                    const float old = phiAcc.getValue(ijk);
-                    if (old < -reach) continue;
-                    const openvdb::Vec3d outward = gradient(obj, ijk);
-                    if (outward.length() < 1e-9) continue;
-                    const openvdb::Vec3d n = outward / outward.length();
-                    const double depth = -double(obj.getValue(ijk)) / mDx;
-                    bool under = false;  // the first free voxel past the nearest face, along the normal, is the layer's
-                    for (double past = 0.5; past <= 2.0 && !under; past += 0.5) {
-                        const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
-                        if (isObject(q)) continue;
-                        under = mBox.contains(q) && (state[mBox.at(q)] & kNear);
-                        break;
-                    }
-                    if (!under) continue;
-                    const Foot foot = footOf(phiAcc, ijk, old);
-                    if (foot.stable > 0.0) slabs[std::size_t(x)].push_back({ijk, old, foot});
-                }
-            }
+        const openvdb::Coord ijk = mBox.lo.offsetBy(x, y, z);
+        const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
+        if (d >= widest || !isObject(ijk)) return;
+        const float old = phiAcc.getValue(ijk);
+        if (old < -reach) return;
+        const openvdb::Vec3d outward = gradient(obj, ijk);
+        if (outward.length() < 1e-9) return;
+        const openvdb::Vec3d n = outward / outward.length();
+        const double depth = -double(obj.getValue(ijk)) / mDx;
+        bool under = false;  // the first free voxel past the nearest face, along the normal, is the layer's
+        for (double past = 0.5; past <= 2.0 && !under; past += 0.5) {
+            const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
+            if (isObject(q)) continue;
+            under = mBox.contains(q) && (state[mBox.at(q)] & kNear);
+            break;
         }
+        if (!under) return;
+        const Foot foot = footOf(phiAcc, ijk, old);
+        if (foot.stable > 0.0) found.local().push_back({ijk, old, foot});
     });
     std::vector<Under> under;
-    for (const auto& slab : slabs) under.insert(under.end(), slab.begin(), slab.end());
+    for (const auto& some : found) under.insert(under.end(), some.begin(), some.end());
     auto treeOrder = [](const openvdb::Coord& c) {  // root (4096), internal (128, 8) and leaf offsets
         auto part = [&](int shift, int bits) {
             const int m = (1 << bits) - 1;

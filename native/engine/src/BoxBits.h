@@ -1,0 +1,97 @@
+// Internal: one bit per voxel of a dense box, a z-line's 64 voxels to a word, for the draped layer's
+// box dilation: a few word operations per 64 voxels where a byte per voxel took a pass per voxel and
+// axis, and the voxels set are visited without reading the others.
+#pragma once
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+namespace snow::_internal {
+
+class BoxBits
+{
+public:
+    /// An empty box of @a nx x @a ny x @a nz voxels (x slowest, z fastest, as the layer's Box).
+    BoxBits(int nx, int ny, int nz)
+        : mNx(nx), mNy(ny), mNz(nz), mWords((nz + 63) / 64), mBits(std::size_t(nx) * ny * mWords, 0) {}
+
+    void set(int x, int y, int z) { mBits[word(x, y, z >> 6)] |= std::uint64_t(1) << (z & 63); }
+
+    /// The voxels within @a reach voxels (Chebyshev: any of the 26 directions) of a set one, clipped
+    /// to the box: the box dilation, axis by axis, in parallel.
+    BoxBits dilated(int reach) const
+    {
+        BoxBits out = *this;
+        for (int left = reach; left > 0; left -= 63) out.dilateZ(std::min(left, 63));
+        out = out.dilatedAlong(reach, /*alongX=*/false);
+        return out.dilatedAlong(reach, /*alongX=*/true);
+    }
+
+    /// body(x, y, z) for every voxel set, z fastest; in parallel over x slabs (each slab in order).
+    template<typename Body>
+    void forEachSet(Body&& body) const
+    {
+        tbb::parallel_for(tbb::blocked_range<int>(0, mNx, 1), [&](const tbb::blocked_range<int>& r) {
+            for (int x = r.begin(); x != r.end(); ++x) {
+                for (int y = 0; y < mNy; ++y) {
+                    for (int w = 0; w < mWords; ++w) {
+                        for (std::uint64_t bits = mBits[word(x, y, w)]; bits; bits &= bits - 1) {
+                            body(x, y, w * 64 + __builtin_ctzll(bits));
+                        }
+                    }
+                }
+            }
+        });
+    }
+
+private:
+    std::size_t word(int x, int y, int w) const { return (std::size_t(x) * mNy + std::size_t(y)) * mWords + std::size_t(w); }
+
+    /// Each z-line dilated by @a reach < 64 voxels, in place.
+    void dilateZ(int reach)
+    {
+        const std::uint64_t lastMask = (mNz & 63) ? (std::uint64_t(1) << (mNz & 63)) - 1 : ~std::uint64_t(0);
+        std::vector<std::uint64_t> line(static_cast<std::size_t>(mWords));
+        for (std::size_t first = 0; first < mBits.size(); first += std::size_t(mWords)) {
+            std::copy(mBits.begin() + std::ptrdiff_t(first), mBits.begin() + std::ptrdiff_t(first) + mWords, line.begin());
+            for (int w = 0; w < mWords; ++w) {
+                const std::uint64_t below = w > 0 ? line[std::size_t(w - 1)] : 0, here = line[std::size_t(w)],
+                                    above = w + 1 < mWords ? line[std::size_t(w + 1)] : 0;
+                std::uint64_t grown = here;
+                for (int s = 1; s <= reach; ++s) {
+                    grown |= (here << s) | (below >> (64 - s)) | (here >> s) | (above << (64 - s));
+                }
+                mBits[first + std::size_t(w)] = w + 1 == mWords ? grown & lastMask : grown;
+            }
+        }
+    }
+
+    /// A copy dilated by @a reach voxels along x (or y): each word the OR of the words up to reach
+    /// lines either side.
+    BoxBits dilatedAlong(int reach, bool alongX) const
+    {
+        BoxBits out(mNx, mNy, mNz);
+        const int n = alongX ? mNx : mNy;
+        tbb::parallel_for(tbb::blocked_range<int>(0, mNx, 1), [&](const tbb::blocked_range<int>& r) {
+            for (int x = r.begin(); x != r.end(); ++x) {
+                for (int y = 0; y < mNy; ++y) {
+                    const int t = alongX ? x : y;
+                    for (int other = std::max(t - reach, 0); other <= std::min(t + reach, n - 1); ++other) {
+                        const std::size_t from = alongX ? word(other, y, 0) : word(x, other, 0), to = word(x, y, 0);
+                        for (int w = 0; w < mWords; ++w) out.mBits[to + std::size_t(w)] |= mBits[from + std::size_t(w)];
+                    }
+                }
+            }
+        });
+        return out;
+    }
+
+    int mNx, mNy, mNz, mWords;
+    std::vector<std::uint64_t> mBits;
+};
+
+} // namespace snow::_internal

@@ -1,6 +1,7 @@
 // One deposit's raise of phi_D and the masked re-initialization of what deposits changed (Deposit.h).
 #include "TestMeshes.h"
 
+#include "BoxBits.h"
 #include "Deposit.h"
 
 #include "snow/Error.h"
@@ -12,7 +13,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 using namespace snow;
 using namespace snow::_internal;
@@ -192,4 +196,35 @@ TEST(Deposit, DrapedLayerNeverComesOutOnAWallsOtherFace)
     }
     EXPECT_EQ(farSide, 0);
     EXPECT_EQ(wallFace, 0);
+}
+
+// The layer's candidates (BoxBits.h): the bit dilation must set exactly the voxels within the reach
+// (Chebyshev) of a set one, clipped to the box, also across words (a z-line of 150 voxels) and for a
+// reach past a word's 63.
+TEST(Deposit, BoxBitsDilationMatchesTheBruteForceBox)
+{
+    const int nx = 9, ny = 7, nz = 150;
+    std::vector<openvdb::Coord> seeds{{0, 0, 0}, {4, 3, 63}, {8, 6, 64}, {2, 5, 149}, {6, 1, 100}};
+    for (int reach : {0, 1, 3, 7, 70}) {
+        BoxBits bits(nx, ny, nz);
+        for (const auto& s : seeds) bits.set(s[0], s[1], s[2]);
+        std::vector<std::uint8_t> got(std::size_t(nx) * ny * nz, 0);
+        std::atomic<int> count{0};
+        bits.dilated(reach).forEachSet([&](int x, int y, int z) {
+            ASSERT_TRUE(x >= 0 && x < nx && y >= 0 && y < ny && z >= 0 && z < nz);
+            got[(std::size_t(x) * ny + y) * nz + z] = 1;
+            ++count;
+        });
+        int expected = 0;
+        for (int x = 0; x < nx; ++x)
+            for (int y = 0; y < ny; ++y)
+                for (int z = 0; z < nz; ++z) {
+                    bool in = false;
+                    for (const auto& s : seeds)
+                        in = in || (std::abs(x - s[0]) <= reach && std::abs(y - s[1]) <= reach && std::abs(z - s[2]) <= reach);
+                    expected += in;
+                    EXPECT_EQ(got[(std::size_t(x) * ny + y) * nz + z], in ? 1 : 0) << x << " " << y << " " << z << " reach " << reach;
+                }
+        EXPECT_EQ(count.load(), expected) << "reach " << reach;
+    }
 }

@@ -20,6 +20,7 @@ public:
         : mNx(nx), mNy(ny), mNz(nz), mWords((nz + 63) / 64), mBits(std::size_t(nx) * ny * mWords, 0) {}
 
     void set(int x, int y, int z) { mBits[word(x, y, z >> 6)] |= std::uint64_t(1) << (z & 63); }
+    bool test(int x, int y, int z) const { return (mBits[word(x, y, z >> 6)] >> (z & 63)) & 1; }
 
     /// The voxels within @a reach voxels (Chebyshev: any of the 26 directions) of a set one, clipped
     /// to the box: the box dilation, axis by axis, in parallel.

@@ -430,11 +430,16 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     cells.assign(mBox.size(), Cell{-1.0f, 0.0f});
     for (const Voxel& v : mVoxels) cells[mBox.at(v.ijk)] = Cell{kNone, v.slack};
     // Smallest first. The order among equal values is free: with steps >= 0 and rounding monotone,
-    // Dijkstra's values are the least over all paths whatever order ties are settled in.
+    // Dijkstra's values are the least over all paths whatever order ties are settled in. Only the rims
+    // beside a layer voxel start the search: one among rims only updates nothing (Figure 10 has two
+    // rims in three so, Figure 11 five in six).
     RadixQueue queue;
+    BoxBits layer(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    for (const Voxel& v : mVoxels) layer.set(v.ijk[0] - mBox.lo[0], v.ijk[1] - mBox.lo[1], v.ijk[2] - mBox.lo[2]);
+    const BoxBits besideLayer = layer.dilated(1);
     for (const openvdb::Coord& ijk : rims) {
         cells[mBox.at(ijk)] = Cell{0.0f, 0.0f};
-        queue.push(0.0f, mBox.at(ijk));
+        if (besideLayer.test(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2])) queue.push(0.0f, mBox.at(ijk));
     }
     const float dx = float(mDx);
     float steps[26];

@@ -82,16 +82,14 @@ inline double eikonalUpdate(double a[3], double dx)
 }
 
 /// BoxSampler::sample() of @a values at @a xyz (index space), the same arithmetic bit for bit, with
-/// @a values' getValue() inlined (through BoxSampler, a call each of the eight).
+/// the cell's eight values read inline (through BoxSampler, a call each).
 template<typename ValuesT>
 inline float trilinear(const ValuesT& values, const openvdb::Vec3d& xyz)
 {
     const openvdb::Coord ijk(int(std::floor(xyz[0])), int(std::floor(xyz[1])), int(std::floor(xyz[2])));
     const openvdb::Vec3d uvw = xyz - ijk.asVec3d();
     float v[2][2][2];
-    for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b)
-            for (int c = 0; c < 2; ++c) v[a][b][c] = values.getValue(ijk.offsetBy(a, b, c));
+    values.cell(ijk, v);
     auto lerp = [](float a, float b, double weight) {
         const double temp = (b - a) * weight;
         return float(a + float(temp));

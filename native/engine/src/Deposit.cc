@@ -515,12 +515,26 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
         const std::size_t yz = std::size_t(mBox.dim[1]) * std::size_t(mBox.dim[2]);
         return mBox.lo.offsetBy(int(i / yz), int(i % yz / std::size_t(mBox.dim[2])), int(i % std::size_t(mBox.dim[2])));
     };
-    auto value = [&](std::size_t i, const openvdb::Coord& ijk) { return written.on[i] ? written.value[i] : phi.getValue(ijk); };
-    // Where the march may go: free air past the reach, inside the widest radius.
-    auto open = [&](const openvdb::Coord& n, float& old) {
-        if ((n.asVec3d() * mDx - mSurfacePoint).length() >= mWidest) return false;
-        old = phi.getValue(n);
-        return old > mReach && objects.getValue(n) > 0.0f;
+    // A voxel is looked at from each of its neighbours: its phi_D and whether it is open are read once
+    // and kept (Written's flags).
+    auto value = [&](std::size_t i, const openvdb::Coord& ijk) {
+        std::uint8_t& f = written.on[i];
+        if (!(f & (Written::kWritten | Written::kLoaded))) {
+            written.value[i] = phi.getValue(ijk);
+            f |= Written::kLoaded;
+        }
+        return written.value[i];
+    };
+    // Where the march may go: free air past the reach (phi_D as it was: the voxels plan() lowered lie
+    // within it), inside the widest radius.
+    auto open = [&](std::size_t i, const openvdb::Coord& n) {
+        std::uint8_t& f = written.on[i];
+        if (!(f & Written::kOpenKnown)) {
+            const bool air = !(f & Written::kWritten) && (n.asVec3d() * mDx - mSurfacePoint).length() < mWidest &&
+                             value(i, n) > mReach && objects.getValue(n) > 0.0f;
+            f |= air ? Written::kOpenKnown | Written::kOpen : Written::kOpenKnown;
+        }
+        return bool(f & Written::kOpen);
     };
     // Only the lowered voxels next to such air start the march: the others, deep in the layer, are
     // never updated and update nothing (queued, they cost a heap's push and pop each).
@@ -531,8 +545,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
             for (int side = -1; side <= 1 && !edge; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
-                float old;
-                edge = open(n, old);
+                edge = open(std::size_t(std::ptrdiff_t(mBox.at(ijk)) + side * strides[axis]), n);
             }
         }
         if (edge) queue.emplace(v, mBox.at(ijk));
@@ -548,9 +561,8 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
-                float old;
-                if (!open(n, old)) continue;
                 const std::size_t i = std::size_t(std::ptrdiff_t(at) + side * strides[axis]);
+                if (!open(i, n)) continue;
                 double upwind[3];
                 for (int a = 0; a < 3; ++a) {
                     openvdb::Coord lo = n, hi = n;
@@ -563,9 +575,9 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
                                                   value(std::size_t(std::ptrdiff_t(i) + strides[a]), hi)), 0.0f);
                 }
                 const float u = float(eikonalUpdate(upwind, mDx));
-                if (u >= std::min(written.on[i] ? written.value[i] : old, band)) continue;
-                if (!written.on[i]) air.push_back(i);
-                written.on[i] = 1;
+                if (u >= std::min(written.value[i], band)) continue;  // open() loaded it
+                if (!(written.on[i] & Written::kWritten)) air.push_back(i);
+                written.on[i] |= Written::kWritten;
                 written.value[i] = u;
                 queue.emplace(u, i);
             }
@@ -582,7 +594,7 @@ DepositPlan DrapedLayer::plan(double radius, double alpha, double height) const
         plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
         plan.writes.emplace_back(v.ijk, updated);
         const std::size_t i = mBox.at(v.ijk);
-        written.on[i] = 1;
+        written.on[i] = Written::kWritten;
         written.value[i] = updated;
     });
     marchAirAbove(plan, written);

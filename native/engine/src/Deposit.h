@@ -163,11 +163,13 @@ private:
     };
     /// How many voxels wider than the box the windows are (the feet lie within a layer's reach).
     static constexpr int kWindowMargin = 4;
-    /// plan()'s new values over the box.
+    /// plan()'s new values over the box: value holds a voxel's new value where its flags say written,
+    /// phi_D's where they say loaded (by the air march, which also keeps there whether it is open air).
     struct Written
     {
+        enum : std::uint8_t { kWritten = 1, kLoaded = 2, kOpenKnown = 4, kOpen = 8 };
         std::vector<float> value;
-        std::vector<std::uint8_t> on;
+        std::vector<std::uint8_t> on;  ///< the flags
     };
     /// The most scratch memory (bytes) a thread keeps from one layer to the next.
     static constexpr std::size_t kKeptScratchBytes = std::size_t(64) << 20;

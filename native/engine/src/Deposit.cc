@@ -589,7 +589,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
 DepositPlan DrapedLayer::plan(double radius, double alpha, double height) const
 {
     DepositPlan plan;
-    Written written{std::vector<float>(mBox.size()), std::vector<std::uint8_t>(mBox.size(), 0)};
+    Written written(mBox.size());
     forEachLowered(radius, alpha, height, [&](const Voxel& v, float updated) {
         plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
         plan.writes.emplace_back(v.ijk, updated);

@@ -12,6 +12,7 @@
 #include <openvdb/openvdb.h>
 
 #include <cstdint>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -168,7 +169,10 @@ private:
     struct Written
     {
         enum : std::uint8_t { kWritten = 1, kLoaded = 2, kOpenKnown = 4, kOpen = 8 };
-        std::vector<float> value;
+        explicit Written(std::size_t voxels) : value(new float[voxels]), on(voxels, 0) {}
+        /// Not initialized, so the pages the march never reaches are never touched (a 0.4 m layer's
+        /// box on the 512^3 bunny is 42 million voxels).
+        std::unique_ptr<float[]> value;
         std::vector<std::uint8_t> on;  ///< the flags
     };
     /// The most scratch memory (bytes) a thread keeps from one layer to the next.

@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <string>
 
 namespace snow {
@@ -359,9 +360,20 @@ Vec3d WindField::velocity(const Vec3d& p) const
     return Vec3d(component(0, p), component(1, p), component(2, p));
 }
 
-void WindField::advect(double dt)
+struct WindField::SolveScratch
 {
-    std::vector<float> next[3] = {mFace[0], mFace[1], mFace[2]};
+    std::vector<float> next[3], before[3];  ///< advect()'s new faces; the faces before an iteration
+    std::vector<double> b, x, r, z, p, q;   ///< project()'s conjugate gradients
+    /// The preconditioner's dense vectors: zero off the unknowns, which stay the same through a solve
+    /// (the cells do not change during one).
+    std::vector<float> denseR, denseZ;
+    std::optional<_internal::PressureMultigrid::Workspace> work;
+};
+
+void WindField::advect(double dt, SolveScratch& scratch)
+{
+    std::vector<float>* next = scratch.next;
+    for (int axis = 0; axis < 3; ++axis) next[axis] = mFace[axis];
     forEachFace(mN, [&](int axis, int i, int j, int k) {
         if (!faceIsFree(axis, i, j, k)) return;
         Vec3d x = mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH;
@@ -379,7 +391,7 @@ double WindField::divergence(int i, int j, int k) const
            double(mFace[2][faceIndex(2, i, j, k + 1)]) - mFace[2][faceIndex(2, i, j, k)];
 }
 
-int WindField::project(Accuracy accuracy)
+int WindField::project(Accuracy accuracy, SolveScratch& scratch)
 {
     // Solve A p = -div with A the 7-point Laplacian on the fluid cells, by conjugate gradients
     // preconditioned with a multigrid V-cycle.
@@ -391,7 +403,8 @@ int WindField::project(Accuracy accuracy)
     const std::size_t n = unknown.size();
     if (n == 0) return 0;
     const std::ptrdiff_t stride[3] = {1, mN[0], std::ptrdiff_t(mN[0]) * mN[1]};
-    std::vector<double> b(n), x(n), r(n), z(n), p(n), q(n);
+    for (auto* v : {&scratch.b, &scratch.x, &scratch.r, &scratch.z, &scratch.p, &scratch.q}) v->resize(n);
+    std::vector<double> &b = scratch.b, &x = scratch.x, &r = scratch.r, &z = scratch.z, &p = scratch.p, &q = scratch.q;
     tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) {
         const std::size_t c = unknown[u];
         const int i = int(c % mN[0]), j = int((c / mN[0]) % mN[1]), k = int(c / (std::size_t(mN[0]) * mN[1]));
@@ -413,8 +426,12 @@ int WindField::project(Accuracy accuracy)
         });
     };
     // The preconditioner: one multigrid V-cycle over the whole cell grid (unknowns scattered into it).
-    _internal::PressureMultigrid::Workspace work = system.multigrid.workspace();
-    std::vector<float> denseR(mCell.size(), 0.0f), denseZ;
+    if (!scratch.work) {
+        scratch.work = system.multigrid.workspace();
+        scratch.denseR.assign(mCell.size(), 0.0f);
+    }
+    _internal::PressureMultigrid::Workspace& work = *scratch.work;
+    std::vector<float> &denseR = scratch.denseR, &denseZ = scratch.denseZ;
     auto precondition = [&]() {
         tbb::parallel_for(std::size_t(0), n, [&](std::size_t u) { denseR[unknown[u]] = float(r[u]); });
         system.multigrid.apply(denseR, denseZ, work);
@@ -492,20 +509,22 @@ WindSolveStats WindField::solve(Interrupter* interrupter)
         ~Polled() { slot = nullptr; }
     } polled{mInterrupter = interrupter};
     resetFixedFaces();
+    SolveScratch scratch;
     if (mSettings.speed > 0.0) {
-        stats.pressureIterations += project(Accuracy::Rough);  // first: potential flow around the solids
+        stats.pressureIterations += project(Accuracy::Rough, scratch);  // first: potential flow around the solids
         const int iterations = mSolved ? mSettings.maxResolveIterations : mSettings.maxIterations;
         for (int it = 0; it < iterations; ++it) {
             throwIfCanceled(interrupter);
-            const std::vector<float> before[3] = {mFace[0], mFace[1], mFace[2]};
+            const std::vector<float>* before = scratch.before;
+            for (int axis = 0; axis < 3; ++axis) scratch.before[axis] = mFace[axis];
             double fastest = mSettings.speed;
             for (int axis = 0; axis < 3; ++axis) {
                 fastest = std::max(fastest, parallelMax(mFace[axis].size(),
                     [&](std::size_t f) { return std::abs(double(mFace[axis][f])); }));
             }
-            advect(mH / fastest);  // one cell per step at the fastest speed
+            advect(mH / fastest, scratch);  // one cell per step at the fastest speed
             resetFixedFaces();
-            stats.pressureIterations += project(Accuracy::Rough);
+            stats.pressureIterations += project(Accuracy::Rough, scratch);
             double change = 0.0;
             for (int axis = 0; axis < 3; ++axis) {
                 change = std::max(change, parallelMax(mFace[axis].size(), [&](std::size_t f) {
@@ -519,7 +538,7 @@ WindSolveStats WindField::solve(Interrupter* interrupter)
                 break;
             }
         }
-        stats.pressureIterations += project(Accuracy::Exact);
+        stats.pressureIterations += project(Accuracy::Exact, scratch);
     } else {
         stats.converged = true;
     }

@@ -121,13 +121,16 @@ private:
     const _internal::PressureSystem& pressureSystem();
     void resetFixedFaces();
     double component(int axis, const openvdb::Vec3d& p) const;
-    void advect(double dt);
+    /// The vectors one solve()'s advections and projections reuse, so each call neither allocates nor
+    /// zeroes (page faults and memset were a quarter of Figure 12's first solve).
+    struct SolveScratch;
+    void advect(double dt, SolveScratch& scratch);
     /// How closely a projection solves for the pressure.
     enum class Accuracy {
         Rough,  ///< residual down by 1e3: inside the advection loop, whose next step disturbs it anyway
         Exact,  ///< RMS divergence 1e-6 of the wind speed: the field the packages ride
     };
-    int project(Accuracy accuracy);
+    int project(Accuracy accuracy, SolveScratch& scratch);
     double divergence(int i, int j, int k) const;
 
     WindSettings mSettings;

@@ -352,9 +352,9 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
     // directions, a box dilation done axis by axis on bits, BoxBits.h) of a free voxel of the layer.
     const int grow = int(std::ceil(reach / mDx));
-    BoxBits layer(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
-    for (const openvdb::Coord& ijk : near) layer.set(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2]);
-    const BoxBits candidates = layer.dilated(grow);
+    BoxBits nearBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    for (const openvdb::Coord& ijk : near) nearBits.set(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2]);
+    const BoxBits candidates = nearBits.dilated(grow);
     // Tested in parallel, then put in the sparse tree's order (that of the dilated mask this replaced),
     // so the sums over mVoxels come out as they did.
     struct Under { openvdb::Coord ijk; float old; Foot foot; };
@@ -432,9 +432,9 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // beside a layer voxel start the search: one among rims only updates nothing (Figure 10 has two
     // rims in three so, Figure 11 five in six).
     RadixQueue queue;
-    BoxBits layer(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
-    for (const Voxel& v : mVoxels) layer.set(v.ijk[0] - mBox.lo[0], v.ijk[1] - mBox.lo[1], v.ijk[2] - mBox.lo[2]);
-    const BoxBits besideLayer = layer.dilated(1);
+    BoxBits layerBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    for (const Voxel& v : mVoxels) layerBits.set(v.ijk[0] - mBox.lo[0], v.ijk[1] - mBox.lo[1], v.ijk[2] - mBox.lo[2]);
+    const BoxBits besideLayer = layerBits.dilated(1);
     for (const openvdb::Coord& ijk : rims) {
         cells[mBox.at(ijk)] = Cell{0.0f, 0.0f};
         if (besideLayer.test(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2])) queue.push(0.0f, mBox.at(ijk));

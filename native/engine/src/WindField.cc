@@ -364,10 +364,10 @@ struct WindField::SolveScratch
 {
     std::vector<float> next[3], before[3];  ///< advect()'s new faces; the faces before an iteration
     std::vector<double> b, x, r, z, p, q;   ///< project()'s conjugate gradients
-    /// The preconditioner's dense vectors: zero off the unknowns, which stay the same through a solve
-    /// (the cells do not change during one).
+    /// The preconditioner's dense vectors, zero off the unknowns of @a system, and its workspace.
     std::vector<float> denseR, denseZ;
     std::optional<_internal::PressureMultigrid::Workspace> work;
+    const _internal::PressureSystem* system = nullptr;  ///< the one they are for
 };
 
 void WindField::advect(double dt, SolveScratch& scratch)
@@ -426,9 +426,10 @@ int WindField::project(Accuracy accuracy, SolveScratch& scratch)
         });
     };
     // The preconditioner: one multigrid V-cycle over the whole cell grid (unknowns scattered into it).
-    if (!scratch.work) {
+    if (scratch.system != &system) {  // the cells do not change during a solve: once
         scratch.work = system.multigrid.workspace();
         scratch.denseR.assign(mCell.size(), 0.0f);
+        scratch.system = &system;
     }
     _internal::PressureMultigrid::Workspace& work = *scratch.work;
     std::vector<float> &denseR = scratch.denseR, &denseZ = scratch.denseZ;

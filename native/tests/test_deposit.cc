@@ -11,6 +11,8 @@
 
 #include <openvdb/math/Stencils.h>
 
+#include <tbb/task_arena.h>
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -226,5 +228,30 @@ TEST(Deposit, BoxBitsDilationMatchesTheBruteForceBox)
                     EXPECT_EQ(got[(std::size_t(x) * ny + y) * nz + z], in ? 1 : 0) << x << " " << y << " " << z << " reach " << reach;
                 }
         EXPECT_EQ(count.load(), expected) << "reach " << reach;
+    }
+}
+
+// The rim taper runs in parallel rounds on 2 threads or more and as a Dijkstra search on one: the same
+// least values either way, so the layer's writes must be the same bit for bit. The layer on the ball's
+// top reaches past the limit on its flanks: 1,150 rims start the search, past kParallelTaperSeeds.
+TEST(Deposit, DrapedLayerIsTheSameOnOneThreadAndTwo)
+{
+    const auto solid = scanned({test::sphere(0.2, openvdb::Vec3d(0.0))});
+    auto planOn = [&](int threads) {
+        tbb::task_arena arena(threads);
+        DepositPlan plan;
+        arena.execute([&] {
+            const DrapedLayer layer(*solid, *solid, openvdb::Vec3d(0.02, 0, 0.199), 0.3, 15.0, 4.0 * kLayerVoxel);
+            plan = layer.plan(0.3, 0.8, 3.0 * kLayerVoxel);
+        });
+        return plan;
+    };
+    const DepositPlan one = planOn(1), two = planOn(2);
+    ASSERT_GT(one.added, 1e-3);
+    EXPECT_EQ(one.added, two.added);
+    ASSERT_EQ(one.writes.size(), two.writes.size());
+    for (std::size_t i = 0; i < one.writes.size(); ++i) {
+        EXPECT_EQ(one.writes[i].first, two.writes[i].first);
+        EXPECT_EQ(one.writes[i].second, two.writes[i].second) << i;
     }
 }

@@ -9,6 +9,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -423,7 +424,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         float slack;
     };
     // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
-    // nothing below waits on TBB, so no other layer runs on this thread in between.
+    // the only wait on TBB below is isolated, so no other layer runs on this thread in between.
     thread_local std::vector<Cell> cells;
     cells.assign(mBox.size(), Cell{-1.0f, 0.0f});
     for (const Voxel& v : mVoxels) cells[mBox.at(v.ijk)] = Cell{kNone, v.slack};
@@ -431,13 +432,13 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // Dijkstra's values are the least over all paths whatever order ties are settled in. Only the rims
     // beside a layer voxel start the search: one among rims only updates nothing (Figure 10 has two
     // rims in three so, Figure 11 five in six).
-    RadixQueue queue;
     BoxBits layerBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     for (const Voxel& v : mVoxels) layerBits.set(v.ijk[0] - mBox.lo[0], v.ijk[1] - mBox.lo[1], v.ijk[2] - mBox.lo[2]);
     const BoxBits besideLayer = layerBits.dilated(1);
+    std::vector<std::size_t> seeds;
     for (const openvdb::Coord& ijk : rims) {
         cells[mBox.at(ijk)] = Cell{0.0f, 0.0f};
-        if (besideLayer.test(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2])) queue.push(0.0f, mBox.at(ijk));
+        if (besideLayer.test(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2])) seeds.push_back(mBox.at(ijk));
     }
     const float dx = float(mDx);
     float steps[26];
@@ -455,19 +456,70 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     }
     // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
     // height of at most maxHeight()): the search stops there, leaving the voxels further in above it.
-    while (!queue.empty()) {
-        const auto [h, at] = queue.pop();
-        if (double(h) > mMaxHeight) break;
-        const Cell self = cells[at];
-        if (h > self.highest) continue;
-        for (int k = 0; k < 26; ++k) {
-            const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
-            Cell& other = cells[n];
-            if (other.highest < 0.0f) continue;
-            const float next = h + steps[k] * 0.5f * (self.slack + other.slack);
-            if (next < other.highest) {
-                other.highest = next;
-                if (double(next) <= mMaxHeight) queue.push(next, n);
+    if (tbb::this_task_arena::max_concurrency() > 1 && seeds.size() >= kParallelTaperSeeds) {
+        // In rounds, in parallel: each relaxes from every voxel lowered in the last. A voxel's value
+        // comes out the least over its paths of the same sums, whatever the order the relaxations
+        // happen in (steps >= 0, rounding monotone), so the taper is bit for bit the search's below;
+        // values past maxHeight() are written only from voxels at or under it, as there. Isolated: a
+        // thread waiting here runs no other layer, which would reuse its cells.
+        thread_local std::vector<std::uint8_t> queuedScratch;
+        queuedScratch.assign(mBox.size(), 0);
+        // This thread's scratch, by reference: named inside the loop, a thread_local is the helper's own.
+        std::vector<Cell>& grid = cells;
+        std::vector<std::uint8_t>& queued = queuedScratch;
+        tbb::this_task_arena::isolate([&] {
+            std::vector<std::size_t> frontier = seeds;
+            while (!frontier.empty()) {
+                for (const std::size_t at : frontier) queued[at] = 0;
+                tbb::enumerable_thread_specific<std::vector<std::size_t>> lowered;
+                tbb::parallel_for(tbb::blocked_range<std::size_t>(0, frontier.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+                    std::vector<std::size_t>& mine = lowered.local();
+                    for (std::size_t f = r.begin(); f != r.end(); ++f) {
+                        const std::size_t at = frontier[f];
+                        float h;
+                        __atomic_load(&grid[at].highest, &h, __ATOMIC_RELAXED);
+                        if (double(h) > mMaxHeight) continue;
+                        const float slack = grid[at].slack;
+                        for (int k = 0; k < 26; ++k) {
+                            const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
+                            Cell& other = grid[n];
+                            float old;
+                            __atomic_load(&other.highest, &old, __ATOMIC_RELAXED);
+                            if (old < 0.0f) continue;
+                            float next = h + steps[k] * 0.5f * (slack + other.slack);
+                            while (next < old) {
+                                if (__atomic_compare_exchange(&other.highest, &old, &next, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {
+                                    if (double(next) <= mMaxHeight && !__atomic_exchange_n(&queued[n], std::uint8_t(1), __ATOMIC_RELAXED)) {
+                                        mine.push_back(n);
+                                    }
+                                    break;
+                                }
+                            }
+                        }
+                    }
+                });
+                frontier.clear();
+                for (const auto& some : lowered) frontier.insert(frontier.end(), some.begin(), some.end());
+            }
+        });
+        if (queuedScratch.capacity() > kKeptScratchBytes) std::vector<std::uint8_t>().swap(queuedScratch);
+    } else {  // one thread: Dijkstra's search, each voxel settled once
+        RadixQueue queue;
+        for (const std::size_t at : seeds) queue.push(0.0f, at);
+        while (!queue.empty()) {
+            const auto [h, at] = queue.pop();
+            if (double(h) > mMaxHeight) break;
+            const Cell self = cells[at];
+            if (h > self.highest) continue;
+            for (int k = 0; k < 26; ++k) {
+                const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
+                Cell& other = cells[n];
+                if (other.highest < 0.0f) continue;
+                const float next = h + steps[k] * 0.5f * (self.slack + other.slack);
+                if (next < other.highest) {
+                    other.highest = next;
+                    if (double(next) <= mMaxHeight) queue.push(next, n);
+                }
             }
         }
     }

@@ -177,6 +177,8 @@ private:
     };
     /// The most scratch memory (bytes) a thread keeps from one layer to the next.
     static constexpr std::size_t kKeptScratchBytes = std::size_t(64) << 20;
+    /// Rims that start the taper's search, from which it runs in parallel rounds (on 2 threads or more).
+    static constexpr std::size_t kParallelTaperSeeds = 512;
     /// How far inside the limit slope (degrees) a layer may rise.
     static constexpr double kRimMarginDeg = 5.0;
     void taperAtRims(const std::vector<openvdb::Coord>& rims);

@@ -41,8 +41,8 @@ GAP_LIMIT = 1.5
 MEDIAN_LIMIT = 0.05
 # Passes over STALL_LIMIT during a bake: the engine pauses while Blender takes in each new frame (the pass
 # that shows one took 0.19-0.21 s in Xvfb with no bake at all, 0.24-0.31 s beside a running engine). Two
-# such passes of the six frames are let through for the machine's noise (with one, 1 run in 8 of an
-# unchanged build failed); with the engine in a thread there were 4-9.
+# such passes of the six frames are let through for the machine's noise (with one, 1 run in 7 failed,
+# with two, and an unchanged build's run had one of 0.31 s); with the engine in a thread there were 4-9.
 SLOW_PASSES_LIMIT = 2
 ESC_LIMIT = 1.0
 modal_seconds = []

@@ -454,6 +454,9 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
             }
         }
     }
+    // A step's cost: its length times the mean slack of its two ends. One expression for both searches
+    // below, which must give the same values bit for bit.
+    auto stepCost = [&](int k, float a, float b) { return steps[k] * 0.5f * (a + b); };
     // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
     // height of at most maxHeight()): the search stops there, leaving the voxels further in above it.
     if (tbb::this_task_arena::max_concurrency() > 1 && seeds.size() >= kParallelTaperSeeds) {
@@ -486,7 +489,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
                             float old;
                             __atomic_load(&other.highest, &old, __ATOMIC_RELAXED);
                             if (old < 0.0f) continue;
-                            float next = h + steps[k] * 0.5f * (slack + other.slack);
+                            float next = h + stepCost(k, slack, other.slack);
                             while (next < old) {
                                 if (__atomic_compare_exchange(&other.highest, &old, &next, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {
                                     if (double(next) <= mMaxHeight && !__atomic_exchange_n(&queued[n], std::uint8_t(1), __ATOMIC_RELAXED)) {
@@ -515,7 +518,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
                 const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
                 Cell& other = cells[n];
                 if (other.highest < 0.0f) continue;
-                const float next = h + steps[k] * 0.5f * (self.slack + other.slack);
+                const float next = h + stepCost(k, self.slack, other.slack);
                 if (next < other.highest) {
                     other.highest = next;
                     if (double(next) <= mMaxHeight) queue.push(next, n);

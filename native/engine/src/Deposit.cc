@@ -299,8 +299,16 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
     auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
 
-    enum : std::uint8_t { kQueued = 1, kNear = 2 };
-    std::vector<std::uint8_t> state(mBox.size(), 0);
+    // Bits, not a byte a voxel: the box is a widest radius each way (42 million voxels for a 0.4 m
+    // layer on the 512^3 bunny) and the flood reaches only a shell of it.
+    BoxBits queued(mBox.dim[0], mBox.dim[1], mBox.dim[2]), nearBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    auto local = [&](const openvdb::Coord& ijk) { return ijk - mBox.lo; };
+    auto queueOnce = [&](const openvdb::Coord& ijk) {
+        const openvdb::Coord l = local(ijk);
+        if (queued.test(l[0], l[1], l[2])) return false;
+        queued.set(l[0], l[1], l[2]);
+        return true;
+    };
 
     // The free voxels near the surface joined to x_s through such voxels (never through the air, so
     // never to another surface across a gap), breadth first. A voxel is queued once (the order of
@@ -310,8 +318,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
     for (int i = 0; i < 8; ++i) {
         const openvdb::Coord ijk = base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1);
-        std::uint8_t& s = state[mBox.at(ijk)];
-        if (!(s & kQueued)) s |= kQueued, frontier.push_back(ijk);
+        if (queueOnce(ijk)) frontier.push_back(ijk);
     }
     for (std::size_t next = 0; next < frontier.size(); ++next) {
         const openvdb::Coord ijk = frontier[next];
@@ -319,7 +326,8 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         if (d >= widest) continue;
         const float old = phi.getValue(ijk);
         if (old < -reach || old > reach || objectAt(ijk)) continue;
-        state[mBox.at(ijk)] |= kNear;
+        const openvdb::Coord l = local(ijk);
+        nearBits.set(l[0], l[1], l[2]);
         near.push_back(ijk);
         nearOld.push_back(old);
         for (int axis = 0; axis < 3; ++axis) {
@@ -327,9 +335,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
                 openvdb::Coord n = ijk;
                 n[axis] += side;
                 // Outside the box d >= widest: such a voxel would stop there anyway.
-                if (!mBox.contains(n)) continue;
-                std::uint8_t& s = state[mBox.at(n)];
-                if (!(s & kQueued)) s |= kQueued, frontier.push_back(n);
+                if (mBox.contains(n) && queueOnce(n)) frontier.push_back(n);
             }
         }
     }
@@ -353,8 +359,6 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
     // directions, a box dilation done axis by axis on bits, BoxBits.h) of a free voxel of the layer.
     const int grow = int(std::ceil(reach / mDx));
-    BoxBits nearBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
-    for (const openvdb::Coord& ijk : near) nearBits.set(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2]);
     const BoxBits candidates = nearBits.dilated(grow);
     // Tested in parallel, then put in the sparse tree's order (that of the dilated mask this replaced),
     // so the sums over mVoxels come out as they did.
@@ -378,7 +382,10 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         for (double past = 0.5; past <= 2.0 && !under; past += 0.5) {
             const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
             if (isObject(q)) continue;
-            under = mBox.contains(q) && (state[mBox.at(q)] & kNear);
+            if (mBox.contains(q)) {
+                const openvdb::Coord l = local(q);
+                under = nearBits.test(l[0], l[1], l[2]);
+            }
             break;
         }
         if (!under) return;
@@ -415,9 +422,16 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // edge (16% of a flat slab's snow surface past the limit); and on a face just inside the limit a
     // layer may only thicken as slowly as the little slope left there lets it.
     constexpr float kNone = std::numeric_limits<float>::max();
-    // The search's state by box voxel (highest < 0: no node there), so a voxel's 26 neighbours are
-    // found by fixed offsets and lie in a few cache lines. Every node has d < widest, so its
-    // neighbours lie in the box too.
+    if (mVoxels.empty()) return;
+    // The search's state by voxel of the nodes' bounding box grown by one (highest < 0: no node
+    // there), so a voxel's 26 neighbours are found by fixed offsets, lie in a few cache lines and in
+    // the box. The nodes' box, not the layer's (a widest radius each way): on the Figure 10 bunny and
+    // its 512^3 version the layer's box was on average 2.2 and 2.0 times larger, and at 512^3 it held
+    // 33 million voxels, 264 MB of cells to fill and fault in for each layer.
+    openvdb::CoordBBox nodes;
+    for (const Voxel& v : mVoxels) nodes.expand(v.ijk);
+    for (const openvdb::Coord& ijk : rims) nodes.expand(ijk);
+    const Box box(nodes.min() - openvdb::Coord(1), nodes.max() + openvdb::Coord(1));
     struct Cell
     {
         float highest;
@@ -426,25 +440,25 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
     // the only wait on TBB below is isolated, so no other layer runs on this thread in between.
     thread_local std::vector<Cell> cells;
-    cells.assign(mBox.size(), Cell{-1.0f, 0.0f});
-    for (const Voxel& v : mVoxels) cells[mBox.at(v.ijk)] = Cell{kNone, v.slack};
+    cells.assign(box.size(), Cell{-1.0f, 0.0f});
+    for (const Voxel& v : mVoxels) cells[box.at(v.ijk)] = Cell{kNone, v.slack};
     // Smallest first. The order among equal values is free: with steps >= 0 and rounding monotone,
     // Dijkstra's values are the least over all paths whatever order ties are settled in. Only the rims
     // beside a layer voxel start the search: one among rims only updates nothing (Figure 10 has two
     // rims in three so, Figure 11 five in six).
-    BoxBits layerBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
-    for (const Voxel& v : mVoxels) layerBits.set(v.ijk[0] - mBox.lo[0], v.ijk[1] - mBox.lo[1], v.ijk[2] - mBox.lo[2]);
+    BoxBits layerBits(box.dim[0], box.dim[1], box.dim[2]);
+    for (const Voxel& v : mVoxels) layerBits.set(v.ijk[0] - box.lo[0], v.ijk[1] - box.lo[1], v.ijk[2] - box.lo[2]);
     const BoxBits besideLayer = layerBits.dilated(1);
     std::vector<std::size_t> seeds;
     for (const openvdb::Coord& ijk : rims) {
-        cells[mBox.at(ijk)] = Cell{0.0f, 0.0f};
-        if (besideLayer.test(ijk[0] - mBox.lo[0], ijk[1] - mBox.lo[1], ijk[2] - mBox.lo[2])) seeds.push_back(mBox.at(ijk));
+        cells[box.at(ijk)] = Cell{0.0f, 0.0f};
+        if (besideLayer.test(ijk[0] - box.lo[0], ijk[1] - box.lo[1], ijk[2] - box.lo[2])) seeds.push_back(box.at(ijk));
     }
     const float dx = float(mDx);
     float steps[26];
     std::ptrdiff_t offsets[26];
     int count = 0;
-    const std::ptrdiff_t sy = mBox.dim[2], sx = std::ptrdiff_t(mBox.dim[1]) * mBox.dim[2];
+    const std::ptrdiff_t sy = box.dim[2], sx = std::ptrdiff_t(box.dim[1]) * box.dim[2];
     for (int i = -1; i <= 1; ++i) {
         for (int j = -1; j <= 1; ++j) {
             for (int k = -1; k <= 1; ++k) {
@@ -466,7 +480,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         // values past maxHeight() are written only from voxels at or under it, as there. Isolated: a
         // thread waiting here runs no other layer, which would reuse its cells.
         thread_local std::vector<std::uint8_t> queuedScratch;
-        queuedScratch.assign(mBox.size(), 0);
+        queuedScratch.assign(box.size(), 0);
         // This thread's scratch, by reference: named inside the loop, a thread_local is the helper's own.
         std::vector<Cell>& grid = cells;
         std::vector<std::uint8_t>& queued = queuedScratch;
@@ -526,7 +540,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
             }
         }
     }
-    for (Voxel& v : mVoxels) v.rim = cells[mBox.at(v.ijk)].highest;
+    for (Voxel& v : mVoxels) v.rim = cells[box.at(v.ijk)].highest;
     // A block of tens of millions of voxels (42 million, 334 MB of cells, for a 0.4 m layer on the
     // 512^3 bunny) is not kept: it would stay resident on every thread for the rest of the run.
     if (cells.capacity() * sizeof(Cell) > kKeptScratchBytes) std::vector<Cell>().swap(cells);

@@ -255,3 +255,23 @@ TEST(Deposit, DrapedLayerIsTheSameOnOneThreadAndTwo)
         EXPECT_EQ(one.writes[i].second, two.writes[i].second) << i;
     }
 }
+
+TEST(Deposit, DrapedLayerWritesTheSameWhateverItsScratchLayout)
+{
+    // A 0.3 m layer on the sphere's shoulder: its air march crosses many blocks' faces, and the blocks
+    // of a box whose corner is not a multiple of 8.
+    const auto solid = scanned({test::sphere(0.2, openvdb::Vec3d(0.0))});
+    const DrapedLayer layer(*solid, *solid, openvdb::Vec3d(0.1, 0.05, 0.167), 0.3, 15.0, 4.0 * kLayerVoxel);
+    using Layout = DrapedLayer::ScratchLayout;
+    const DepositPlan lines = layer.plan(0.3, 0.8, 3.0 * kLayerVoxel, Layout::ByLines);
+    const DepositPlan blocks = layer.plan(0.3, 0.8, 3.0 * kLayerVoxel, Layout::ByBlocks);
+    ASSERT_GT(lines.added, 1e-3);
+    ASSERT_GT(lines.writes.size(), 10000u);
+    EXPECT_EQ(lines.added, blocks.added);
+    ASSERT_EQ(lines.writes.size(), blocks.writes.size());
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i < lines.writes.size(); ++i) {
+        differ += lines.writes[i].first != blocks.writes[i].first || lines.writes[i].second != blocks.writes[i].second;
+    }
+    EXPECT_EQ(differ, 0u);
+}

@@ -567,7 +567,24 @@ double DrapedLayer::measure(double radius, double alpha, double height) const
     return added * mDx * mDx * mDx;
 }
 
-void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
+DrapedLayer::WrittenByLines::WrittenByLines(const Box& box)
+    : mBox(box), mStride{std::ptrdiff_t(box.dim[1]) * box.dim[2], box.dim[2], 1}, mValue(new float[box.size()]),
+      mFlags(box.size(), 0)
+{
+}
+
+DrapedLayer::WrittenByBlocks::WrittenByBlocks(const Box& box)
+    : mBlockLo(box.lo[0] >> 3, box.lo[1] >> 3, box.lo[2] >> 3)
+{
+    const openvdb::Coord hi = box.lo + box.dim - openvdb::Coord(1);
+    mBlockDim = openvdb::Coord(hi[0] >> 3, hi[1] >> 3, hi[2] >> 3) - mBlockLo + openvdb::Coord(1);
+    const std::size_t blocks = std::size_t(mBlockDim[0]) * std::size_t(mBlockDim[1]) * std::size_t(mBlockDim[2]);
+    mValue.reset(new float[blocks << 9]);
+    mFlags.assign(blocks << 9, 0);
+}
+
+template<typename Store>
+void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
 {
     // Fast marching (|grad phi| = 1, first-order upwind updates) outwards from the lowered voxels
     // through the free voxels past the reach, as far as the band: what was left alone there would
@@ -575,32 +592,31 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
     // band's width the band had no voxels above the snow at all (OpenVDB's volume measure, which
     // weighs the gradient at the crossing, then counted two or three times the snow).
     //
-    // In box indices: every voxel the march reaches has d < widest, so it and its six neighbours lie in
-    // the box, and a neighbour is an index plus a stride.
+    // Every voxel the march reaches has d < widest, so it and its six neighbours lie in the box. The
+    // frontier holds box indices, which order as the coordinates do (its ties).
     auto phi = mPhi.reader(mSurface);
     auto objects = mObjects.reader(mSolid);
-    const std::ptrdiff_t strides[3] = {std::ptrdiff_t(mBox.dim[1]) * mBox.dim[2], mBox.dim[2], 1};
     auto coordOf = [&](std::size_t i) {
         const std::size_t yz = std::size_t(mBox.dim[1]) * std::size_t(mBox.dim[2]);
         return mBox.lo.offsetBy(int(i / yz), int(i % yz / std::size_t(mBox.dim[2])), int(i % std::size_t(mBox.dim[2])));
     };
     // A voxel is looked at from each of its neighbours: its phi_D and whether it is open are read once
     // and kept (Written's flags).
-    auto value = [&](std::size_t i, const openvdb::Coord& ijk) {
-        std::uint8_t& f = written.on[i];
+    auto value = [&](std::size_t s, const openvdb::Coord& ijk) __attribute__((always_inline)) {
+        std::uint8_t& f = written.flags(s);
         if (!(f & (Written::kWritten | Written::kLoaded))) {
-            written.value[i] = phi.getValue(ijk);
+            written.value(s) = phi.getValue(ijk);
             f |= Written::kLoaded;
         }
-        return written.value[i];
+        return written.value(s);
     };
     // Where the march may go: free air past the reach (phi_D as it was: the voxels plan() lowered lie
     // within it), inside the widest radius.
-    auto open = [&](std::size_t i, const openvdb::Coord& n) {
-        std::uint8_t& f = written.on[i];
+    auto open = [&](std::size_t s, const openvdb::Coord& n) __attribute__((always_inline)) {
+        std::uint8_t& f = written.flags(s);
         if (!(f & Written::kOpenKnown)) {
             const bool air = !(f & Written::kWritten) && (n.asVec3d() * mDx - mSurfacePoint).length() < mWidest &&
-                             value(i, n) > mReach && objects.getValue(n) > 0.0f;
+                             value(s, n) > mReach && objects.getValue(n) > 0.0f;
             f |= air ? Written::kOpenKnown | Written::kOpen : Written::kOpenKnown;
         }
         return bool(f & Written::kOpen);
@@ -610,28 +626,30 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
     NearestFirst queue;
     for (const auto& [ijk, v] : plan.writes) {
         bool edge = false;
+        const std::size_t here = written.slot(ijk);
         for (int axis = 0; axis < 3 && !edge; ++axis) {
             for (int side = -1; side <= 1 && !edge; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
-                edge = open(std::size_t(std::ptrdiff_t(mBox.at(ijk)) + side * strides[axis]), n);
+                edge = open(written.step(here, ijk, axis, side), n);
             }
         }
         if (edge) queue.emplace(v, mBox.at(ijk));
     }
     const float band = 0.999f * mBand;
-    std::vector<std::size_t> air;
+    std::vector<openvdb::Coord> air;
     while (!queue.empty()) {
         const auto [v, at] = queue.top();
         queue.pop();
         const openvdb::Coord ijk = coordOf(at);
-        if (v > value(at, ijk)) continue;  // superseded
+        const std::size_t here = written.slot(ijk);
+        if (v > value(here, ijk)) continue;  // superseded
         for (int axis = 0; axis < 3; ++axis) {
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
-                const std::size_t i = std::size_t(std::ptrdiff_t(at) + side * strides[axis]);
-                if (!open(i, n)) continue;
+                const std::size_t s = written.step(here, ijk, axis, side);
+                if (!open(s, n)) continue;
                 double upwind[3];
                 for (int a = 0; a < 3; ++a) {
                     openvdb::Coord lo = n, hi = n;
@@ -640,31 +658,39 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Written& written) const
                     // A neighbour inside the snow puts the crossing between it and n: n is at most a
                     // voxel out, never inside (a negative upwind value grew a lip of snow into the air
                     // past a ground's edge).
-                    upwind[a] = std::max(std::min(value(std::size_t(std::ptrdiff_t(i) - strides[a]), lo),
-                                                  value(std::size_t(std::ptrdiff_t(i) + strides[a]), hi)), 0.0f);
+                    upwind[a] = std::max(std::min(value(written.step(s, n, a, -1), lo), value(written.step(s, n, a, 1), hi)), 0.0f);
                 }
                 const float u = float(eikonalUpdate(upwind, mDx));
-                if (u >= std::min(written.value[i], band)) continue;  // open() loaded it
-                if (!(written.on[i] & Written::kWritten)) air.push_back(i);
-                written.on[i] |= Written::kWritten;
-                written.value[i] = u;
-                queue.emplace(u, i);
+                if (u >= std::min(written.value(s), band)) continue;  // open() loaded it
+                std::uint8_t& f = written.flags(s);
+                if (!(f & Written::kWritten)) air.push_back(n);
+                f |= Written::kWritten;
+                written.value(s) = u;
+                queue.emplace(u, mBox.at(n));
             }
         }
     }
-    for (const std::size_t i : air) plan.writes.emplace_back(coordOf(i), written.value[i]);
+    for (const openvdb::Coord& ijk : air) plan.writes.emplace_back(ijk, written.value(written.slot(ijk)));
 }
 
-DepositPlan DrapedLayer::plan(double radius, double alpha, double height) const
+DepositPlan DrapedLayer::plan(double radius, double alpha, double height, ScratchLayout layout) const
+{
+    const bool blocks = layout == ScratchLayout::ByBlocks ||
+                        (layout == ScratchLayout::BySize && mBox.size() > kBlockedScratchVoxels);
+    return blocks ? planWith<WrittenByBlocks>(radius, alpha, height) : planWith<WrittenByLines>(radius, alpha, height);
+}
+
+template<typename Store>
+DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) const
 {
     DepositPlan plan;
-    Written written(mBox.size());
+    Store written(mBox);
     forEachLowered(radius, alpha, height, [&](const Voxel& v, float updated) {
         plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
         plan.writes.emplace_back(v.ijk, updated);
-        const std::size_t i = mBox.at(v.ijk);
-        written.on[i] = Written::kWritten;
-        written.value[i] = updated;
+        const std::size_t s = written.slot(v.ijk);
+        written.flags(s) = Written::kWritten;
+        written.value(s) = updated;
     });
     marchAirAbove(plan, written);
     plan.added *= mDx * mDx * mDx;

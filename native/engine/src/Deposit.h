@@ -11,6 +11,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <utility>
@@ -76,8 +77,14 @@ public:
     /// The volume (m^3) the layer of radius @a radius (<= widest), profile smoothing @a alpha and centre
     /// height @a height (<= maxHeight()) adds.
     double measure(double radius, double alpha, double height) const;
+    /// How plan() keeps the march's scratch values over the layer's box (the writes are the same).
+    enum class ScratchLayout {
+        BySize,    ///< by z-lines for boxes up to kBlockedScratchVoxels, by blocks past that
+        ByLines,   ///< z-lines: a neighbour is a fixed stride away; fastest
+        ByBlocks,  ///< 8^3 blocks, touched only where the march goes; least memory in a large box
+    };
     /// That layer's writes, and the volume they add.
-    DepositPlan plan(double radius, double alpha, double height) const;
+    DepositPlan plan(double radius, double alpha, double height, ScratchLayout layout = ScratchLayout::BySize) const;
     double maxHeight() const { return mMaxHeight; }
 
 private:
@@ -166,15 +173,66 @@ private:
     static constexpr int kWindowMargin = 4;
     /// plan()'s new values over the box: value holds a voxel's new value where its flags say written,
     /// phi_D's where they say loaded (by the air march, which also keeps there whether it is open air).
+    /// The values are not filled, so the pages the march never reaches are never touched; the flags
+    /// are a byte a voxel, zeroed. Two layouts (ScratchLayout), one interface: slot(ijk) is where a
+    /// voxel is kept, step() its neighbour's slot.
     struct Written
     {
         enum : std::uint8_t { kWritten = 1, kLoaded = 2, kOpenKnown = 4, kOpen = 8 };
-        explicit Written(std::size_t voxels) : value(new float[voxels]), on(voxels, 0) {}
-        /// Not initialized, so the pages the march never reaches are never touched (a 0.4 m layer's
-        /// box on the 512^3 bunny is 42 million voxels).
-        std::unique_ptr<float[]> value;
-        std::vector<std::uint8_t> on;  ///< the flags
     };
+    /// By z-lines, as the box: a neighbour is a fixed stride away.
+    class WrittenByLines : public Written
+    {
+    public:
+        explicit WrittenByLines(const Box& box);
+        std::size_t slot(const openvdb::Coord& ijk) const { return mBox.at(ijk); }
+        std::size_t step(std::size_t slot, const openvdb::Coord&, int axis, int side) const
+        {
+            return std::size_t(std::ptrdiff_t(slot) + side * mStride[axis]);
+        }
+        float& value(std::size_t slot) { return mValue[slot]; }
+        std::uint8_t& flags(std::size_t slot) { return mFlags[slot]; }
+
+    private:
+        Box mBox;
+        std::ptrdiff_t mStride[3];
+        std::unique_ptr<float[]> mValue;
+        std::vector<std::uint8_t> mFlags;
+    };
+    /// By leaf-sized blocks (8^3, z fastest) of the box. By z-lines, the march touched a page in nearly
+    /// every column of the box over a level ground: 132 MB of values for a 0.4 m layer's box on the
+    /// 512^3 bunny (33 million voxels). The branch at a block's face costs the march 6-8% of its time
+    /// on Figure 10, hence only in large boxes.
+    class WrittenByBlocks : public Written
+    {
+    public:
+        explicit WrittenByBlocks(const Box& box);
+        std::size_t slot(const openvdb::Coord& ijk) const
+        {
+            const std::size_t block = (std::size_t((ijk[0] >> 3) - mBlockLo[0]) * std::size_t(mBlockDim[1]) +
+                                       std::size_t((ijk[1] >> 3) - mBlockLo[1])) * std::size_t(mBlockDim[2]) +
+                                      std::size_t((ijk[2] >> 3) - mBlockLo[2]);
+            return (block << 9) | std::size_t(((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
+        }
+        /// Within a block (seven times in eight) a fixed step, no recomputation.
+        std::size_t step(std::size_t slot, const openvdb::Coord& ijk, int axis, int side) const
+        {
+            if (unsigned((ijk[axis] & 7) + side) < 8u) return slot + std::size_t(std::ptrdiff_t(side) * (64 >> (3 * axis)));
+            openvdb::Coord n = ijk;
+            n[axis] += side;
+            return this->slot(n);
+        }
+        float& value(std::size_t slot) { return mValue[slot]; }
+        std::uint8_t& flags(std::size_t slot) { return mFlags[slot]; }
+
+    private:
+        openvdb::Coord mBlockLo, mBlockDim;
+        std::unique_ptr<float[]> mValue;
+        std::vector<std::uint8_t> mFlags;
+    };
+    /// Boxes of more voxels than this keep plan()'s scratch by blocks (ScratchLayout::BySize): 16 MB
+    /// of values. The paper scenes' boxes are below it (Figure 10's 0.5, Figure 11's 2.8 million).
+    static constexpr std::size_t kBlockedScratchVoxels = std::size_t(4) << 20;
     /// The most scratch memory (bytes) a thread keeps from one layer to the next.
     static constexpr std::size_t kKeptScratchBytes = std::size_t(64) << 20;
     /// Rims that start the taper's search, from which it runs in parallel rounds (on 2 threads or more).
@@ -183,7 +241,8 @@ private:
     static constexpr double kRimMarginDeg = 5.0;
     void taperAtRims(const std::vector<openvdb::Coord>& rims);
     template<typename Body> void forEachLowered(double radius, double alpha, double height, Body&& body) const;
-    void marchAirAbove(DepositPlan& plan, Written& written) const;
+    template<typename Store> DepositPlan planWith(double radius, double alpha, double height) const;
+    template<typename Store> void marchAirAbove(DepositPlan& plan, Store& written) const;
 
     const openvdb::FloatGrid& mSurface;
     const openvdb::FloatGrid& mSolid;

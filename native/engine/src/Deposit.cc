@@ -299,8 +299,8 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
     auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
 
-    // Bits, not a byte a voxel: the box is a widest radius each way (42 million voxels for a 0.4 m
-    // layer on the 512^3 bunny) and the flood reaches only a shell of it.
+    // Bits, not a byte a voxel: the box is a widest radius each way (33 million voxels on average for
+    // a 0.4 m layer on the 512^3 bunny) and the flood reaches only a shell of it.
     BoxBits queued(mBox.dim[0], mBox.dim[1], mBox.dim[2]), nearBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     auto local = [&](const openvdb::Coord& ijk) { return ijk - mBox.lo; };
     auto queueOnce = [&](const openvdb::Coord& ijk) {
@@ -541,8 +541,8 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         }
     }
     for (Voxel& v : mVoxels) v.rim = cells[box.at(v.ijk)].highest;
-    // A block of tens of millions of voxels (42 million, 334 MB of cells, for a 0.4 m layer on the
-    // 512^3 bunny) is not kept: it would stay resident on every thread for the rest of the run.
+    // A block of tens of millions of voxels (16 million on average, 130 MB of cells, for a 0.4 m layer
+    // on the 512^3 bunny) is not kept: it would stay resident on every thread for the rest of the run.
     if (cells.capacity() * sizeof(Cell) > kKeptScratchBytes) std::vector<Cell>().swap(cells);
 }
 

@@ -201,8 +201,8 @@ private:
     };
     /// By leaf-sized blocks (8^3, z fastest) of the box. By z-lines, the march touched a page in nearly
     /// every column of the box over a level ground: 132 MB of values for a 0.4 m layer's box on the
-    /// 512^3 bunny (33 million voxels). The branch at a block's face costs the march 6-8% of its time
-    /// on Figure 10, hence only in large boxes.
+    /// 512^3 bunny (33 million voxels). The branch at a block's face costs Figure 10's deposits 6-8%,
+    /// hence only in large boxes.
     class WrittenByBlocks : public Written
     {
     public:

@@ -4,6 +4,7 @@
 //   BM_ApplyDeposit        one stable deposit on level ground (applyDeposit)
 //   BM_ReinitializeChanged the masked re-initialization after a full buffer of 128 deposits
 //   BM_DrapedLayer         one draped layer (DrapedLayer: built, a height fit's measures, its plan)
+//   BM_DrapedLayerFine     one draped layer 21 voxels a radius, its march scratch by lines or blocks
 //   BM_ClosestPoint        a closest-point projection from near a sphere's surface
 //   BM_FallUntilContact    a wind package's fall, per step
 //   BM_TracePackage        whole traces of packages dropped on level ground, per step
@@ -285,6 +286,41 @@ void BM_DrapedLayer(benchmark::State& state, double polar)
 }
 BENCHMARK_CAPTURE(BM_DrapedLayer, ball_top, 0.0)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_DrapedLayer, ball_side_50deg, 50.0)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// A level field at 21 voxels a package radius (the 256^3 bunny's; the field's 2 cm voxels give 2.5),
+/// built once: a draped layer's box there is 5.4 million voxels, past kBlockedScratchVoxels.
+const openvdb::FloatGrid& fineField()
+{
+    static const openvdb::FloatGrid::Ptr g = [] {
+        ScanOptions o;
+        o.voxelSize = kRadius / 21.0;
+        o.halfWidthVoxels = Simulation::requiredHalfWidth(kRadius, o.voxelSize);
+        const float half = float(kHoldMaxDomain * kRadius + 0.05);
+        return scanConvert({test::box(Vec3s(-half, -half, -0.1f), Vec3s(half, half, 0.0f))}, o);
+    }();
+    return *g;
+}
+
+/// One draped layer as BM_DrapedLayer, kHoldMaxDomain package radii wide on fineField(), its plan's
+/// march scratch by z-lines (state.range(0) == 0) or by blocks (1), side by side: per write, the
+/// layer's cost should follow what it writes, not its box.
+void BM_DrapedLayerFine(benchmark::State& state)
+{
+    const openvdb::FloatGrid& field = fineField();
+    const double widest = kHoldMaxDomain * kRadius, aor = angleOfRepose(BuildupSettings().temperature);
+    const auto layout = state.range(0) ? DrapedLayer::ScratchLayout::ByBlocks : DrapedLayer::ScratchLayout::ByLines;
+    const double dx = field.voxelSize()[0];
+    double writes = 0.0;
+    for (auto _ : state) {
+        const DrapedLayer layer(field, field, Vec3d(0.0), widest, aor, kHoldDrapeVoxels * dx);
+        const DepositPlan plan = layer.plan(widest, 0.8, 0.5 * layer.maxHeight(), layout);
+        if (!(plan.added > 0.0)) state.SkipWithError("the layer added nothing");
+        writes += double(plan.writes.size());
+    }
+    state.counters["writes"] = benchmark::Counter(writes, benchmark::Counter::kAvgIterations);
+    state.counters["ns/write"] = benchmark::Counter(writes, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_DrapedLayerFine)->ArgName("blocks")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // ---- 3. a closest-point projection -----------------------------------------------------------------------
 

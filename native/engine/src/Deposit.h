@@ -201,8 +201,8 @@ private:
     };
     /// By leaf-sized blocks (8^3, z fastest) of the box. By z-lines, the march touched a page in nearly
     /// every column of the box over a level ground: 132 MB of values for a 0.4 m layer's box on the
-    /// 512^3 bunny (33 million voxels). The branch at a block's face costs Figure 10's deposits 6-8%,
-    /// hence only in large boxes.
+    /// 512^3 bunny (33 million voxels). The branch at a block's face costs time (Figure 10's
+    /// deposits took 6-8% longer all by blocks), hence only in large boxes.
     class WrittenByBlocks : public Written
     {
     public:
@@ -230,9 +230,13 @@ private:
         std::unique_ptr<float[]> mValue;
         std::vector<std::uint8_t> mFlags;
     };
-    /// Boxes of more voxels than this keep plan()'s scratch by blocks (ScratchLayout::BySize): 16 MB
-    /// of values. The paper scenes' boxes are below it (Figure 10's 0.5, Figure 11's 2.8 million).
-    static constexpr std::size_t kBlockedScratchVoxels = std::size_t(4) << 20;
+    /// Boxes of more voxels than this keep plan()'s scratch by blocks (ScratchLayout::BySize): 64 MB
+    /// of values. Below it the memory saved is not worth the time: a layer in a box of 5.4 million
+    /// voxels (BM_DrapedLayerFine) takes 7% longer by blocks. The 512^3 bunny's boxes (33 million on
+    /// average) are past it, and there blocks lower the run's peak by 60 MB (1655 to 1594 MB, 2
+    /// frames) in the same time. The paper scenes' boxes are far below (Figure 10's 0.5, Figure 11's
+    /// 2.8 million voxels).
+    static constexpr std::size_t kBlockedScratchVoxels = std::size_t(16) << 20;
     /// The most scratch memory (bytes) a thread keeps from one layer to the next.
     static constexpr std::size_t kKeptScratchBytes = std::size_t(64) << 20;
     /// Rims that start the taper's search, from which it runs in parallel rounds (on 2 threads or more).

@@ -3,6 +3,7 @@
 
 #include "BoxBits.h"
 #include "Deposit.h"
+#include "FaceDilation.h"
 
 #include "snow/Error.h"
 #include "snow/Measure.h"
@@ -10,6 +11,7 @@
 #include "snow/VdbFile.h"
 
 #include <openvdb/math/Stencils.h>
+#include <openvdb/tools/Morphology.h>
 
 #include <tbb/task_arena.h>
 
@@ -273,5 +275,33 @@ TEST(Deposit, DrapedLayerWritesTheSameWhateverItsScratchLayout)
     for (std::size_t i = 0; i < lines.writes.size(); ++i) {
         differ += lines.writes[i].first != blocks.writes[i].first || lines.writes[i].second != blocks.writes[i].second;
     }
+    EXPECT_EQ(differ, 0u);
+}
+
+// The re-initialization's one-voxel face dilation (FaceDilation.h) must grow a mask exactly as
+// OpenVDB's dilateActiveValues(NN_FACE): random voxels in a few leaves, many on leaves' faces and
+// corners (negative coordinates too), and one leaf full.
+TEST(Deposit, FaceDilationMatchesOpenVdbs)
+{
+    openvdb::MaskTree mine(false);
+    std::uint64_t state = 12345;
+    auto next = [&] { state = state * 6364136223846793005ull + 1442695040888963407ull; return int(state >> 33); };
+    for (int i = 0; i < 3000; ++i) {
+        const int span = i % 3 == 0 ? 40 : 17;
+        openvdb::Coord ijk(next() % span - span / 2, next() % span - span / 2, next() % span - span / 2);
+        if (i % 5 == 0) ijk[i % 3] = (ijk[i % 3] & ~7) | ((i / 5) % 2 ? 7 : 0);  // on a leaf's face
+        mine.setValueOn(ijk);
+    }
+    for (int x = 64; x < 72; ++x)
+        for (int y = 0; y < 8; ++y)
+            for (int z = 0; z < 8; ++z) mine.setValueOn(openvdb::Coord(x, y, z));
+    openvdb::MaskTree theirs(mine);
+    const openvdb::Index64 before = mine.activeVoxelCount();
+    dilateFacesOnce(mine);
+    openvdb::tools::dilateActiveValues(theirs, 1, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+    ASSERT_GT(theirs.activeVoxelCount(), before + 1000);
+    EXPECT_EQ(mine.activeVoxelCount(), theirs.activeVoxelCount());
+    std::size_t differ = 0;
+    for (auto it = theirs.cbeginValueOn(); it; ++it) differ += !mine.isValueOn(it.getCoord());
     EXPECT_EQ(differ, 0u);
 }

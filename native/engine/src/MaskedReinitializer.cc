@@ -1,7 +1,8 @@
 #include "MaskedReinitializer.h"
 
+#include "FaceDilation.h"
+
 #include <openvdb/tools/LevelSetTracker.h>
-#include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
@@ -78,8 +79,7 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     using LeafT = openvdb::FloatTree::LeafNodeType;
     if (changed.tree().empty()) return 0;
     // Upwind differences of the changed voxels' neighbours change too.
-    openvdb::tools::dilateActiveValues(changed.tree(), 1, openvdb::tools::NN_FACE,
-                                       openvdb::tools::IGNORE_TILES);
+    dilateFacesOnce(changed.tree());
     changed.tree().topologyIntersection(surface.tree());
     keepNearZeroCrossing(changed.tree(), surface.tree(), mReach);
     const std::size_t voxels = changed.tree().activeVoxelCount();

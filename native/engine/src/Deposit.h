@@ -11,7 +11,6 @@
 
 #include <openvdb/openvdb.h>
 
-#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <utility>

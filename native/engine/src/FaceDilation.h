@@ -13,8 +13,9 @@ namespace snow::_internal {
 /// done on the leaves' 64-bit words (a word is an x slab of 8 x 8 voxels, y by bytes, z by bits): a
 /// few shifts a word, and the words leaving a leaf's faces OR-ed into its neighbours. The
 /// re-initialization grows every buffer's changed voxels so; through Morphology it cost a quarter of
-/// the re-initialization on the slab scene (0.21 of 0.82 s, 131 calls, about 1.6 ms each), most of it
-/// setting up trees for a few hundred leaves. Active tiles are left as they are.
+/// the re-initialization on the slab scene (0.21 of 0.82 s, 131 calls, about 1.6 ms each), nearly half
+/// of it zeroing the node tables of the trees it sets up for a few hundred leaves. Active tiles are left
+/// as they are.
 inline void dilateFacesOnce(openvdb::MaskTree& mask)
 {
     using LeafT = openvdb::MaskTree::LeafNodeType;

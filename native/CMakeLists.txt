@@ -7,6 +7,7 @@ find_package(TBB REQUIRED)
 add_library(snowengine STATIC
   engine/src/AngleOfRepose.cc
   engine/src/Buildup.cc
+  engine/src/CollisionField.cc
   engine/src/DepositRule.cc
   engine/src/Deposit.cc
   engine/src/MaskedReinitializer.cc

@@ -229,6 +229,7 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["time_trace"] = s.timeTrace;
     d["time_deposit"] = s.timeDeposit;
     d["time_reinit"] = s.timeReinit;
+    d["time_collision"] = s.timeCollision;
     d["time_total"] = s.timeTotal;
     d["wind_solved"] = s.windSolved;
     d["wind_iterations"] = s.wind.iterations;
@@ -503,6 +504,8 @@ PYBIND11_MODULE(_core, m)
     }, py::arg("radius"), py::arg("height"), py::arg("alpha") = 0.8);
     m.def("required_half_width", &snow::Simulation::requiredHalfWidth, py::arg("radius"),
           py::arg("voxel_size"));
+    m.def("estimate_collision_bytes", &snow::Simulation::estimateCollisionBytes, py::arg("meshes"),
+          py::arg("voxel_size"), py::arg("radius"));
     m.def("set_thread_count", &snow::setThreadCount, py::arg("n"));
 
     py::class_<snow::WindField, std::shared_ptr<snow::WindField>>(m, "WindField")

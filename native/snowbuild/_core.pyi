@@ -184,7 +184,11 @@ class Simulation:
         Raises Cancelled (state unchanged: the last complete frame stays intact)."""
 
 def required_half_width(radius: float, voxel_size: float) -> float:
-    """Narrow-band half width (voxels) the collision test |phi| <= r needs: max(3, ceil(r / dx) + 2)."""
+    """Narrow-band half width (voxels) a simulation needs: ceil(r / dx) + 2, clamped to [3, 10]. Past 10 voxels
+    the collision test |phi| <= r reads a coarse collision field the simulation builds itself."""
+
+def estimate_collision_bytes(meshes: list[Mesh], voxel_size: float, radius: float) -> int:
+    """Peak bytes of that coarse collision field (0 where the band covers the collision test itself)."""
 
 class WindField:
     """A Stable-Fluids wind field (staggered grid) around a scene; solid where phi_D < 0, and closed faces

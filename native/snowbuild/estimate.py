@@ -15,7 +15,8 @@ re-initialization:
     scan   = on the line through (V_probe, t_probe) and a scan COARSE_PROBE times coarser (the fixed part)
     frame  = N * (s * trace + deposit + reinit) / N_probe + (the rest of the probe frame) * voxels / V_probe
              + the wind solve (its grid does not depend on the voxel size)
-    memory = FRAME_GRIDS level sets, their size on the same kind of line
+    memory = FRAME_GRIDS level sets, their size on the same kind of line, and the coarse collision field
+             (snowbuild.estimate_collision_bytes) where packages reach past the band
 
 with ``s`` chosen so that the probe holds about PROBE_VOXELS voxels (s = 1, the bake's own scan, for a
 small scene). Measured against real runs (README, "Before a bake"): voxels within 5%, times within a
@@ -42,6 +43,7 @@ PROBE_PACKAGES = 128  # packages of the probe frame: one batch of the default si
 # layer (phi_D - phi_S) made to write the frame; the re-initialization masks are small beside them.
 FRAME_GRIDS = 4
 DEFAULT_BUDGET = 8 << 30  # the scan conversion's default memory budget (snowbuild.scan_convert)
+COLLISION_BUDGET = 8 << 30  # the engine's for the coarse collision field (Simulation::kCollisionBudgetBytes)
 MAX_PROBE_VOXEL = 10.0  # the settings' largest voxel size and radius the probe may use
 MAX_PROBE_RADIUS = 100.0
 MAX_PACKAGES_PER_FRAME = 10_000_000  # the engine's limit (Buildup.cc, kMaxPackagesPerFrame)
@@ -234,6 +236,14 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
                             frame_seconds=None, probe_voxel_size=None, probe_seconds=0.0,
                             note=f"over the memory budget of {size(memory_budget)}: the scan conversion will "
                                  f"refuse it; use a larger voxel size", **common)
+    # Packages wider than the band reads: the engine's coarse collision field, refused above its budget.
+    collision = int(_core.estimate_collision_bytes(meshes, dx, radius))
+    if collision > min(memory_budget, COLLISION_BUDGET):
+        return BakeEstimate(voxels=guessed, memory_bytes=collision, packages=None, scan_seconds=None,
+                            frame_seconds=None, probe_voxel_size=None, probe_seconds=0.0,
+                            note=f"over the memory budget of {size(min(memory_budget, COLLISION_BUDGET))}: the "
+                                 f"collision field for packages of radius {radius:g} m will be refused; use a "
+                                 f"smaller package radius", **common)
     started = time.perf_counter()
     lo, hi = _bounds(meshes)
     patch_area = (hi[0] - lo[0]) * (hi[1] - lo[1])
@@ -253,7 +263,7 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
     else:  # the bake's own scan conversion
         scan_seconds, grid_bytes = scan_s, solid.memory_bytes
     packages, frame_s = _frame_estimate(frame, settings, probe_settings, s, voxel_ratio)
-    memory = int(FRAME_GRIDS * grid_bytes)
+    memory = int(FRAME_GRIDS * grid_bytes) + collision
     note = ""
     if packages is not None and packages > MAX_PACKAGES_PER_FRAME:
         note = (f"more than the {count(MAX_PACKAGES_PER_FRAME)} packages a frame may hold: the first frame will "

@@ -2,6 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 add_executable(snowengine_tests
   test_buildup.cc
+  test_collision_field.cc
   test_deposit.cc
   test_package_tracer.cc
   test_mesh.cc

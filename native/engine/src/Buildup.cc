@@ -1,5 +1,6 @@
 #include "snow/Buildup.h"
 
+#include "CollisionField.h"
 #include "Deposit.h"
 #include "DepositRule.h"
 #include "PackageTracer.h"
@@ -17,10 +18,12 @@
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <deque>
+#include <limits>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -133,7 +136,7 @@ std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceCon
     std::vector<TraceOutcome> outcomes(batch.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, batch.size(), 1),
         [&](const tbb::blocked_range<std::size_t>& range) {
-            SurfaceProbe probe(*context.surface);
+            SurfaceProbe probe(*context.surface, context.coarse);
             for (std::size_t i = range.begin(); i != range.end(); ++i) {
                 if (interrupter && interrupter->canceled()) return;
                 outcomes[i] = tracePackage(batch[i], context, probe);
@@ -167,7 +170,7 @@ struct ScheduledDeposit
 /// along the normal it came out on the wall's other face.
 openvdb::Vec3d remainderStart(const FrameRun& run, const DepositSite& site, PathAudit& audit)
 {
-    SurfaceProbe raised(run.surface), solid(*run.context.solid);
+    SurfaceProbe raised(run.surface, run.context.coarse), solid(*run.context.solid);
     Vec3d x = marchToSurface(raised, site.surfacePoint, site.normal, solid, run.context.voxelSize);
     audit(site.surfacePoint, x);
     Vec3d n;
@@ -303,7 +306,19 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
 
 double Simulation::requiredHalfWidth(double radius, double voxelSize)
 {
-    return std::max(3.0, std::ceil(radius / voxelSize) + 2.0);
+    // Past the fine band the contact test reads the coarse collision field (CollisionField.h).
+    return std::clamp(std::ceil(radius / voxelSize) + 2.0, 3.0, _internal::kFineBandVoxels);
+}
+
+std::size_t Simulation::estimateCollisionBytes(const std::vector<Mesh>& meshes, double voxelSize, double radius)
+{
+    if (!(voxelSize > 0.0) || !(radius > 0.0)) throw InvalidInput("voxel size and radius must be > 0");
+    if (std::ceil(radius / voxelSize) + 2.0 <= requiredHalfWidth(radius, voxelSize)) return 0;
+    double area = 0.0;
+    for (const Mesh& mesh : meshes) area += surfaceArea(mesh);
+    const double bytes = _internal::CollisionField::estimateBytes(area, radius, voxelSize);
+    return bytes >= double(std::numeric_limits<std::size_t>::max()) ? std::numeric_limits<std::size_t>::max()
+                                                                     : std::size_t(bytes);
 }
 
 Simulation::Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& settings)
@@ -357,6 +372,9 @@ openvdb::Vec3d Simulation::landingPoint(const openvdb::Vec3d& start, double radi
     mWind = updatedWind(*mSurface, ignored);
     TraceContext context;
     context.surface = mSurface.get();
+    const auto coarse = _internal::CollisionField::neededFor(*mSurface, mSettings.radius)
+        ? _internal::CollisionField::build(*mSurface, mSettings.radius) : nullptr;
+    context.coarse = coarse.get();
     context.settings = &mSettings;
     context.angleOfRepose = angleOfRepose(mSettings.temperature);
     context.voxelSize = mSurface->voxelSize()[0];
@@ -366,7 +384,7 @@ openvdb::Vec3d Simulation::landingPoint(const openvdb::Vec3d& start, double radi
     Package p;
     p.position = start;
     p.volume = 4.0 / 3.0 * M_PI * radius * radius * radius;
-    SurfaceProbe probe(*mSurface);
+    SurfaceProbe probe(*mSurface, context.coarse);
     Random random(mSettings.seed);
     Vec3d velocity = (mWind ? mWind->velocity(start) : Vec3d(0.0)) + Vec3d(0, 0, -mSettings.terminalSpeed);
     if (!fallUntilContact(p, velocity, context, probe, random)) {
@@ -416,9 +434,10 @@ void Simulation::checkGrids() const
     if (have + 1e-3 < need) {
         throw InvalidInput("the level set's narrow band is " + std::to_string(int(std::round(have))) +
             " voxels but packages of radius " + std::to_string(mSettings.radius) + " m need " +
-            std::to_string(int(need)) + " for the collision test |phi| <= r; scan-convert with half_width=" +
+            std::to_string(int(need)) + " for the collision test and the deposits; scan-convert with half_width=" +
             std::to_string(int(need)));
     }
+    _internal::CollisionField::checkBudget(*mSurface, mSettings.radius, kCollisionBudgetBytes);
 }
 
 FrameStats Simulation::runFrame(Interrupter* interrupter)
@@ -441,6 +460,16 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     std::shared_ptr<WindField> wind = updatedWind(*work, run.stats, interrupter);
     run.context.wind = wind.get();
     stage.lap();  // the solve is timed by itself (stats.wind.seconds), not as emission
+    // A narrow phi_D answers the contact test's long reach from a coarse field, rebuilt whenever the
+    // snow has changed and been re-initialized, before the next batch is traced.
+    std::shared_ptr<const _internal::CollisionField> coarse;
+    auto refreshCoarse = [&] {
+        if (!_internal::CollisionField::neededFor(*work, mSettings.radius)) return;
+        coarse = _internal::CollisionField::build(*work, mSettings.radius, interrupter);
+        run.context.coarse = coarse.get();
+        run.stats.timeCollision += stage.lap();
+    };
+    refreshCoarse();
 
     // The patch covers the footprint of the objects with their snow (phi_D < 0, so snow grown outward
     // still gets snowfall) and sits just above the current snow surface; in wind it is widened upwind
@@ -522,6 +551,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
             pending = 0;
             ++run.stats.batches;
             run.stats.timeReinit += stage.lap();
+            if (!run.queue.empty()) refreshCoarse();
         }
         throwIfCanceled(interrupter);
     }

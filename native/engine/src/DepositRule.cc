@@ -125,7 +125,7 @@ DepositShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& s
     };
     if (full0 > target) return fitHeight(first, full0);  // the tracer's domain holds it
     const double widest = kHoldMaxDomain * p.radius();
-    SurfaceProbe probe(run.surface);
+    SurfaceProbe probe(run.surface, run.context.coarse);
     DepositSite fits = first;  // of the domains that hold less than the package, the one holding most
     double most = full0;
     for (double radius = first.radius; first.radius >= kHoldDomain * p.radius() - 1e-12 && radius < widest;) {
@@ -249,7 +249,7 @@ DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& si
         const DepositShape shape = holdDeposit(run, p, site);
         DepositPlan plan = planDeposit(run.surface, shape);
         if (isStall(plan.added, p)) drapeLayer(run, p, site, plan);
-        SurfaceProbe probe(run.surface);
+        SurfaceProbe probe(run.surface, run.context.coarse);
         Random random(mixSeed(p.id, 0xD20Bull));
         const bool inwards = p.stalls + (isStall(plan.added, p) ? 1 : 0) <= kHoldInwardStalls;
         site.lowest = site.centre + holdHeading(run, site, inwards, probe, random) * site.radius;
@@ -257,7 +257,7 @@ DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& si
     }
     DepositShape shape = shapeAt(run, site, site.radius);
     if (run.settings.depositDomain == DepositDomain::FitVolume) {
-        SurfaceProbe probe(run.surface);  // phi_D with this batch's earlier deposits
+        SurfaceProbe probe(run.surface, run.context.coarse);  // phi_D with this batch's earlier deposits
         const Trial fit = fitDomain(run, p, site, probe);
         if (fit.volume >= 0.0) {
             site = fit.site;

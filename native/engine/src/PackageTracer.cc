@@ -72,7 +72,7 @@ bool fallUntilContact(Package& p, Vec3d& velocity, const TraceContext& c, Surfac
         const double phi = probe.value(p.position);
         if (phi <= r) return true;
         // No surface lies within phi - r of the sphere: a step that long cannot pass through one.
-        const double step = std::min(std::max(phi - r, 0.25 * c.voxelSize), maxStep);
+        const double step = std::min({std::max(phi - r, 0.25 * c.voxelSize), maxStep, probe.maxStep(phi)});
         const double speed = std::max(velocity.length(), 1e-6);
         const double dt = step / speed;
         const Vec3d from = p.position;

@@ -28,6 +28,9 @@ struct Domain
 struct TraceContext
 {
     const openvdb::FloatGrid* surface = nullptr;
+    /// Where surface's narrow band is narrower than the contact test reads: the coarse distances past
+    /// it (SurfaceProbe); null: the band reads them itself.
+    const CollisionField* coarse = nullptr;
     const BuildupSettings* settings = nullptr;
     Domain domain;
     double angleOfRepose = 0.0;  ///< degrees

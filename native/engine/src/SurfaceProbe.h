@@ -2,8 +2,13 @@
 // (OpenVDB stencils hold an accessor, which must not be shared between threads).
 #pragma once
 
+#include "CollisionField.h"
+
 #include <openvdb/math/Stencils.h>
 #include <openvdb/openvdb.h>
+
+#include <limits>
+#include <optional>
 
 namespace snow::_internal {
 
@@ -13,29 +18,63 @@ public:
     explicit SurfaceProbe(const openvdb::FloatGrid& grid)
         : mStencil(grid), mInvDx(1.0 / grid.voxelSize()[0]) {}
 
+    /// Reads @a grid, a narrow band, and @a coarse (if not null) where the band has only its clamped
+    /// background: every query then reads distances as far as the coarse band reaches.
+    SurfaceProbe(const openvdb::FloatGrid& grid, const CollisionField* coarse)
+        : mStencil(grid), mInvDx(1.0 / grid.voxelSize()[0])
+    {
+        if (!coarse) return;
+        mCoarse.emplace(coarse->grid());
+        mInvH = 1.0 / coarse->grid().voxelSize()[0];
+        mTrust = coarse->trust();
+        mMaxStep = coarse->maxStep();
+    }
+
     /// phi at a world point.
     double value(const openvdb::Vec3d& p)
     {
         const openvdb::Vec3d xyz = p * mInvDx;
         mStencil.moveTo(xyz);
-        return mStencil.interpolation(xyz);
+        const double fine = mStencil.interpolation(xyz);
+        if (!mCoarse || std::abs(fine) < mTrust) return fine;
+        const openvdb::Vec3d coarse = p * mInvH;
+        mCoarse->moveTo(coarse);
+        return farther(fine, mCoarse->interpolation(coarse));
     }
 
-    /// phi and its world-space gradient at a world point, in one stencil lookup.
+    /// phi and its world-space gradient at a world point, in one stencil lookup (two past the fine band).
     double valueAndGradient(const openvdb::Vec3d& p, openvdb::Vec3d& gradient)
     {
         const openvdb::Vec3d xyz = p * mInvDx;
         mStencil.moveTo(xyz);
-        gradient = mStencil.gradient(xyz);
-        return mStencil.interpolation(xyz);
+        const double fine = mStencil.interpolation(xyz);
+        if (!mCoarse || std::abs(fine) < mTrust) {
+            gradient = mStencil.gradient(xyz);
+            return fine;
+        }
+        const openvdb::Vec3d coarse = p * mInvH;
+        mCoarse->moveTo(coarse);
+        gradient = mCoarse->gradient(coarse);
+        return farther(fine, mCoarse->interpolation(coarse));
+    }
+
+    /// The longest step a package may take from a point where value() read @a phi and still be sure to
+    /// meet the fine band before any surface: unbounded inside the fine band or without a coarse field.
+    double maxStep(double phi) const
+    {
+        return mCoarse && std::abs(phi) >= mTrust ? mMaxStep : std::numeric_limits<double>::infinity();
     }
 
     /// Closest point transform x - phi grad/|grad|, iterated since phi is only approximately a distance;
-    /// returns false where the gradient vanishes. @a normal is the unit normal at the result.
+    /// returns false where the gradient vanishes. @a normal is the unit normal at the result. Steps on
+    /// the coarse field (from past the fine band) come on top of @a iterations: they only bring x into
+    /// the band, with the coarse field's error, and the fine steps after them are what converge.
     bool closestPoint(openvdb::Vec3d& x, openvdb::Vec3d& normal, int iterations = 3)
     {
-        for (int i = 0; i < iterations; ++i) {
+        for (int i = 0, coarse = 0; i < iterations; ++i) {
             openvdb::Vec3d g;
+            const bool far = mCoarse && std::abs(fineValue(x)) >= mTrust;
+            if (far && coarse < kMaxCoarseSteps) ++coarse, --i;
             const double phi = valueAndGradient(x, g);
             const double len = g.length();
             if (len < 1e-6) return false;
@@ -75,8 +114,26 @@ public:
     }
 
 private:
+    static constexpr int kMaxCoarseSteps = 2;
+
+    double fineValue(const openvdb::Vec3d& p)
+    {
+        const openvdb::Vec3d xyz = p * mInvDx;
+        mStencil.moveTo(xyz);
+        return mStencil.interpolation(xyz);
+    }
+
+    /// Past the fine band's trusted width the true distance is at least the fine value's: the coarse
+    /// value, never nearer the surface than that (its interpolation error, or snow it has not seen).
+    static double farther(double fine, double coarse)
+    {
+        return fine >= 0.0 ? std::max(fine, coarse) : std::min(fine, coarse);
+    }
+
     openvdb::math::BoxStencil<const openvdb::FloatGrid> mStencil;
     double mInvDx;
+    std::optional<openvdb::math::BoxStencil<const openvdb::FloatGrid>> mCoarse;
+    double mInvH = 0.0, mTrust = 0.0, mMaxStep = 0.0;
 };
 
 } // namespace snow::_internal

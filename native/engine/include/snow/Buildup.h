@@ -3,6 +3,7 @@
 #pragma once
 
 #include "snow/Interrupter.h"
+#include "snow/Mesh.h"
 #include "snow/WindField.h"
 
 #include <openvdb/openvdb.h>
@@ -76,6 +77,9 @@ struct FrameStats
     double volumeLost = 0.0;       ///< carried out of the domain
     double volumeDiscarded = 0.0;  ///< remainders at or below the minimum package volume
     double timeEmit = 0.0, timeTrace = 0.0, timeDeposit = 0.0, timeReinit = 0.0, timeTotal = 0.0;
+    /// Building the coarse collision field, once a frame and after each re-initialization (0 where phi_D's
+    /// band covers the contact test itself).
+    double timeCollision = 0.0;
     std::int64_t batches = 0;      ///< re-initializations (one per full propagation buffer)
     std::int64_t reinitVoxels = 0; ///< voxels in the re-initialization masks, summed over batches
     bool windSolved = false;       ///< the wind was (re-)solved this frame: solid cells changed
@@ -88,8 +92,10 @@ struct FrameStats
 class Simulation
 {
 public:
-    /// Start without snow. @a solid must be a level set whose half width covers the package radius
-    /// (at least r / dx + 2 voxels) so that the collision test |phi_D| <= r reads real distances.
+    /// Start without snow. @a solid must be a level set whose half width is at least
+    /// requiredHalfWidth(): r / dx + 2 voxels, so that the collision test |phi_D| <= r reads real
+    /// distances, or 10 voxels for larger packages, whose contact test then reads a coarse collision
+    /// field beyond the band.
     Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& settings);
 
     /// Continue from a saved state (see frame(), emissionCarry()).
@@ -123,8 +129,15 @@ public:
     void setNoStickMask(openvdb::BoolGrid::Ptr mask);
     const openvdb::BoolGrid::Ptr& noStickMask() const { return mNoStick; }
 
-    /// Half width in voxels that scanConvert() needs for @a radius at @a voxelSize.
+    /// Half width in voxels that scanConvert() needs for @a radius at @a voxelSize: r / dx + 2 (at least 3),
+    /// at most 10. A wider band is accepted and read as it is.
     static double requiredHalfWidth(double radius, double voxelSize);
+
+    /// Peak bytes of the coarse collision field a Simulation of these meshes builds for packages of
+    /// @a radius at @a voxelSize (0 where requiredHalfWidth() covers the contact test). A Simulation
+    /// whose field would take more than kCollisionBudgetBytes is refused (ResourceLimit).
+    static std::size_t estimateCollisionBytes(const std::vector<Mesh>& meshes, double voxelSize, double radius);
+    static constexpr double kCollisionBudgetBytes = double(std::size_t(8) << 30);
 
 private:
     void checkGrids() const;

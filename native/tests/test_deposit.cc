@@ -278,6 +278,34 @@ TEST(Deposit, DrapedLayerWritesTheSameWhateverItsScratchLayout)
     EXPECT_EQ(differ, 0u);
 }
 
+TEST(Deposit, DrapedLayerTapersTheSameWhateverItsScratchLayout)
+{
+    // The layer of DrapedLayerIsTheSameOnOneThreadAndTwo (1,150 rims start its taper) with the taper's
+    // cells by z-lines and by blocks, on one thread (Dijkstra's search) and on two (parallel rounds):
+    // the same writes bit for bit.
+    const auto solid = scanned({test::sphere(0.2, openvdb::Vec3d(0.0))});
+    using Layout = DrapedLayer::ScratchLayout;
+    for (int threads : {1, 2}) {
+        tbb::task_arena arena(threads);
+        DepositPlan a, b;
+        arena.execute([&] {
+            const openvdb::Vec3d at(0.02, 0, 0.199);
+            const DrapedLayer lines(*solid, *solid, at, 0.3, 15.0, 4.0 * kLayerVoxel, Layout::ByLines);
+            const DrapedLayer blocks(*solid, *solid, at, 0.3, 15.0, 4.0 * kLayerVoxel, Layout::ByBlocks);
+            a = lines.plan(0.3, 0.8, 3.0 * kLayerVoxel);
+            b = blocks.plan(0.3, 0.8, 3.0 * kLayerVoxel);
+        });
+        ASSERT_GT(a.writes.size(), 10000u);
+        EXPECT_EQ(a.added, b.added) << threads << " threads";
+        ASSERT_EQ(a.writes.size(), b.writes.size()) << threads << " threads";
+        std::size_t differ = 0;
+        for (std::size_t i = 0; i < a.writes.size(); ++i) {
+            differ += a.writes[i].first != b.writes[i].first || a.writes[i].second != b.writes[i].second;
+        }
+        EXPECT_EQ(differ, 0u) << threads << " threads";
+    }
+}
+
 // The re-initialization's one-voxel face dilation (FaceDilation.h) must grow a mask exactly as
 // OpenVDB's dilateActiveValues(NN_FACE): random voxels in a few leaves, many on leaves' faces and
 // corners (negative coordinates too), and one leaf full.

@@ -157,6 +157,123 @@ struct LaterEntry
 };
 using NearestFirst = std::priority_queue<std::pair<float, std::size_t>, std::vector<std::pair<float, std::size_t>>, LaterEntry>;
 
+
+/// What the rim taper's search keeps for a voxel: the highest layer its way from a rim allows, and the
+/// slack (tan of the slope the limit leaves) its steps are weighed by.
+struct TaperCell
+{
+    float highest;
+    float slack;
+};
+
+/// The 26 neighbour directions of the taper's search, in the order its steps are tried.
+inline openvdb::Coord taperDirection(int k)
+{
+    const int n = k < 13 ? k : k + 1;  // the centre (13) left out
+    return openvdb::Coord(n / 9 - 1, (n / 3) % 3 - 1, n % 3 - 1);
+}
+
+/// The taper's cells by z-lines over the nodes' box (grown by one voxel): a neighbour is a fixed offset
+/// away. A cell with highest < 0 is no node. Kept from layer to layer per thread.
+class TaperCellsByLines
+{
+public:
+    TaperCellsByLines(std::vector<TaperCell>& cells, std::vector<std::uint8_t>& queued, const openvdb::Coord& lo,
+                      const openvdb::Coord& dim)
+        : mCells(cells), mQueued(queued), mLo(lo), mDim(dim)
+    {
+        mCells.assign(std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]), TaperCell{-1.0f, 0.0f});
+        for (int k = 0; k < 26; ++k) {
+            const openvdb::Coord d = taperDirection(k);
+            mOffsets[k] = (std::ptrdiff_t(d[0]) * dim[1] + d[1]) * dim[2] + d[2];
+        }
+    }
+    std::size_t slot(const openvdb::Coord& ijk) const
+    {
+        return (std::size_t(ijk[0] - mLo[0]) * std::size_t(mDim[1]) + std::size_t(ijk[1] - mLo[1])) * std::size_t(mDim[2]) +
+               std::size_t(ijk[2] - mLo[2]);
+    }
+    std::size_t neighbour(std::size_t at, int k) const { return std::size_t(std::ptrdiff_t(at) + mOffsets[k]); }
+    void addNode(std::size_t at, TaperCell cell) { mCells[at] = cell; }
+    /// Whether the cell at @a at, whose highest reads @a highest, is a node.
+    static bool isNode(std::size_t, float highest) { return highest >= 0.0f; }
+    TaperCell& operator[](std::size_t at) { return mCells[at]; }
+    /// A byte a cell for the parallel rounds, zeroed.
+    std::uint8_t* queued()
+    {
+        mQueued.assign(mCells.size(), 0);
+        return mQueued.data();
+    }
+
+private:
+    std::vector<TaperCell>& mCells;
+    std::vector<std::uint8_t>& mQueued;
+    openvdb::Coord mLo, mDim;
+    std::ptrdiff_t mOffsets[26];
+};
+
+/// The taper's cells by 8^3 blocks (z fastest) of the nodes' box, zero pages until touched: only the
+/// blocks holding nodes and their neighbours are ever faulted in. By z-lines, a 0.4 m layer's nodes on
+/// the 512^3 bunny (a shell over a box of 16 million voxels on average) touched a page in nearly every
+/// column, and the cells took 128 MB a layer. Which cells are nodes is kept in bits.
+class TaperCellsByBlocks
+{
+public:
+    TaperCellsByBlocks(const openvdb::Coord& lo, const openvdb::Coord& dim)
+        : mBlockLo(lo[0] >> 3, lo[1] >> 3, lo[2] >> 3)
+    {
+        const openvdb::Coord hi = lo + dim - openvdb::Coord(1);
+        mBlockDim = openvdb::Coord(hi[0] >> 3, hi[1] >> 3, hi[2] >> 3) - mBlockLo + openvdb::Coord(1);
+        mSlots = (std::size_t(mBlockDim[0]) * std::size_t(mBlockDim[1]) * std::size_t(mBlockDim[2])) << 9;
+        mCells.reset(static_cast<TaperCell*>(std::calloc(mSlots, sizeof(TaperCell))));
+        if (!mCells) throw std::bad_alloc();
+        mNodes.assign((mSlots + 63) / 64, 0);
+    }
+    std::size_t slot(const openvdb::Coord& ijk) const
+    {
+        const std::size_t block = (std::size_t((ijk[0] >> 3) - mBlockLo[0]) * std::size_t(mBlockDim[1]) +
+                                   std::size_t((ijk[1] >> 3) - mBlockLo[1])) * std::size_t(mBlockDim[2]) +
+                                  std::size_t((ijk[2] >> 3) - mBlockLo[2]);
+        return (block << 9) | std::size_t(((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
+    }
+    /// Within a block a fixed step; across a face, the next block's slot.
+    std::size_t neighbour(std::size_t at, int k) const
+    {
+        const openvdb::Coord d = taperDirection(k);
+        const int x = int((at >> 6) & 7) + d[0], y = int((at >> 3) & 7) + d[1], z = int(at & 7) + d[2];
+        if (unsigned(x) < 8u && unsigned(y) < 8u && unsigned(z) < 8u) {
+            return std::size_t(std::ptrdiff_t(at) + (d[0] << 6) + (d[1] << 3) + d[2]);
+        }
+        std::size_t block = at >> 9;
+        const std::size_t bz = block % std::size_t(mBlockDim[2]), rest = block / std::size_t(mBlockDim[2]);
+        const std::size_t by = rest % std::size_t(mBlockDim[1]), bx = rest / std::size_t(mBlockDim[1]);
+        block = (std::size_t(std::ptrdiff_t(bx) + (x >> 3)) * std::size_t(mBlockDim[1]) + std::size_t(std::ptrdiff_t(by) + (y >> 3))) *
+                    std::size_t(mBlockDim[2]) + std::size_t(std::ptrdiff_t(bz) + (z >> 3));
+        return (block << 9) | std::size_t(((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
+    }
+    void addNode(std::size_t at, TaperCell cell)
+    {
+        mCells.get()[at] = cell;
+        mNodes[at >> 6] |= std::uint64_t(1) << (at & 63);
+    }
+    bool isNode(std::size_t at, float) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
+    TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
+    std::uint8_t* queued()
+    {
+        mQueued.reset(static_cast<std::uint8_t*>(std::calloc(mSlots, 1)));
+        if (!mQueued) throw std::bad_alloc();
+        return mQueued.get();
+    }
+
+private:
+    struct Free { void operator()(void* p) const { std::free(p); } };
+    openvdb::Coord mBlockLo, mBlockDim;
+    std::size_t mSlots = 0;
+    std::unique_ptr<TaperCell[], Free> mCells;
+    std::unique_ptr<std::uint8_t[], Free> mQueued;
+    std::vector<std::uint64_t> mNodes;
+};
+
 } // namespace
 
 double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape)
@@ -242,7 +359,8 @@ DrapedLayer::Window::Window(const openvdb::FloatGrid& grid, const Box& box)
 }
 
 DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::FloatGrid& solid,
-                         const openvdb::Vec3d& surfacePoint, double widest, double angleOfRepose, double maxHeight)
+                         const openvdb::Vec3d& surfacePoint, double widest, double angleOfRepose, double maxHeight,
+                         ScratchLayout taperLayout)
     : mSurface(surface), mSolid(solid), mDx(surface.voxelSize()[0]), mBand(surface.background()),
       mMaxHeight(std::clamp(maxHeight, 0.0, double(surface.background()) - 2.0 * surface.voxelSize()[0]))
 {
@@ -409,10 +527,10 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const Under& u = under[i];
         mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});
     }
-    taperAtRims(rims);
+    taperAtRims(rims, taperLayout);
 }
 
-void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
+void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLayout layout)
 {
     // The highest layer each voxel may take so that the new surface nowhere rises faster than the limit
     // allows from a rim (a voxel whose foot is past the limit): the shortest path from a rim, each step
@@ -421,55 +539,60 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
     // steepens: at a ground's edge, layer on layer, the snow stood in a vertical wall flush with the
     // edge (16% of a flat slab's snow surface past the limit); and on a face just inside the limit a
     // layer may only thicken as slowly as the little slope left there lets it.
-    constexpr float kNone = std::numeric_limits<float>::max();
     if (mVoxels.empty()) return;
-    // The search's state by voxel of the nodes' bounding box grown by one (highest < 0: no node
-    // there), so a voxel's 26 neighbours are found by fixed offsets, lie in a few cache lines and in
-    // the box. The nodes' box, not the layer's (a widest radius each way): on the Figure 10 bunny and
-    // its 512^3 version the layer's box was on average 2.2 and 2.0 times larger, and at 512^3 it held
-    // 33 million voxels, 264 MB of cells to fill and fault in for each layer.
+    // The search's state by voxel of the nodes' bounding box grown by one, so a voxel's 26 neighbours
+    // lie in the box. The nodes' box, not the layer's (a widest radius each way): on the Figure 10 bunny
+    // and its 512^3 version the layer's box was on average 2.2 and 2.0 times larger, and at 512^3 it
+    // held 33 million voxels, 264 MB of cells to fill and fault in for each layer.
     openvdb::CoordBBox nodes;
     for (const Voxel& v : mVoxels) nodes.expand(v.ijk);
     for (const openvdb::Coord& ijk : rims) nodes.expand(ijk);
     const Box box(nodes.min() - openvdb::Coord(1), nodes.max() + openvdb::Coord(1));
-    struct Cell
-    {
-        float highest;
-        float slack;
-    };
-    // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
-    // the only wait on TBB below is isolated, so no other layer runs on this thread in between.
-    thread_local std::vector<Cell> cells;
-    cells.assign(box.size(), Cell{-1.0f, 0.0f});
-    for (const Voxel& v : mVoxels) cells[box.at(v.ijk)] = Cell{kNone, v.slack};
-    // Smallest first. The order among equal values is free: with steps >= 0 and rounding monotone,
-    // Dijkstra's values are the least over all paths whatever order ties are settled in. Only the rims
-    // beside a layer voxel start the search: one among rims only updates nothing (Figure 10 has two
-    // rims in three so, Figure 11 five in six).
+    // Only the rims beside a layer voxel start the search: one among rims only updates nothing (Figure
+    // 10 has two rims in three so, Figure 11 five in six).
     BoxBits layerBits(box.dim[0], box.dim[1], box.dim[2]);
     for (const Voxel& v : mVoxels) layerBits.set(v.ijk[0] - box.lo[0], v.ijk[1] - box.lo[1], v.ijk[2] - box.lo[2]);
     const BoxBits besideLayer = layerBits.dilated(1);
-    std::vector<std::size_t> seeds;
+    std::vector<openvdb::Coord> seeds;
     for (const openvdb::Coord& ijk : rims) {
-        cells[box.at(ijk)] = Cell{0.0f, 0.0f};
-        if (besideLayer.test(ijk[0] - box.lo[0], ijk[1] - box.lo[1], ijk[2] - box.lo[2])) seeds.push_back(box.at(ijk));
+        if (besideLayer.test(ijk[0] - box.lo[0], ijk[1] - box.lo[1], ijk[2] - box.lo[2])) seeds.push_back(ijk);
     }
+    if (layout == ScratchLayout::ByBlocks || (layout == ScratchLayout::BySize && box.size() > kBlockedScratchVoxels)) {
+        TaperCellsByBlocks cells(box.lo, box.dim);
+        taperWith(cells, rims, seeds);
+        return;
+    }
+    // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
+    // the only wait on TBB in the search is isolated, so no other layer runs on this thread in between.
+    thread_local std::vector<TaperCell> kept;
+    thread_local std::vector<std::uint8_t> keptQueued;
+    {
+        TaperCellsByLines cells(kept, keptQueued, box.lo, box.dim);
+        taperWith(cells, rims, seeds);
+    }
+    if (kept.capacity() * sizeof(TaperCell) > kKeptScratchBytes) std::vector<TaperCell>().swap(kept);
+    if (keptQueued.capacity() > kKeptScratchBytes) std::vector<std::uint8_t>().swap(keptQueued);
+}
+
+template<typename Cells>
+void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rims, const std::vector<openvdb::Coord>& seedRims)
+{
+    constexpr float kNone = std::numeric_limits<float>::max();
+    for (const Voxel& v : mVoxels) cells.addNode(cells.slot(v.ijk), TaperCell{kNone, v.slack});
+    for (const openvdb::Coord& ijk : rims) cells.addNode(cells.slot(ijk), TaperCell{0.0f, 0.0f});
+    std::vector<std::size_t> seeds;
+    seeds.reserve(seedRims.size());
+    for (const openvdb::Coord& ijk : seedRims) seeds.push_back(cells.slot(ijk));
     const float dx = float(mDx);
     float steps[26];
-    std::ptrdiff_t offsets[26];
-    int count = 0;
-    const std::ptrdiff_t sy = box.dim[2], sx = std::ptrdiff_t(box.dim[1]) * box.dim[2];
-    for (int i = -1; i <= 1; ++i) {
-        for (int j = -1; j <= 1; ++j) {
-            for (int k = -1; k <= 1; ++k) {
-                if (i == 0 && j == 0 && k == 0) continue;
-                steps[count] = dx * float(std::sqrt(double(i * i + j * j + k * k)));
-                offsets[count++] = i * sx + j * sy + k;
-            }
-        }
+    for (int k = 0; k < 26; ++k) {
+        const openvdb::Coord d = taperDirection(k);
+        steps[k] = dx * float(std::sqrt(double(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])));
     }
     // A step's cost: its length times the mean slack of its two ends. One expression for both searches
-    // below, which must give the same values bit for bit.
+    // below, which must give the same values bit for bit. Smallest first; the order among equal values
+    // is free: with steps >= 0 and rounding monotone, the values are the least over all paths whatever
+    // order ties are settled in (and whatever the cells' layout).
     auto stepCost = [&](int k, float a, float b) { return steps[k] * 0.5f * (a + b); };
     // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
     // height of at most maxHeight()): the search stops there, leaving the voxels further in above it.
@@ -479,11 +602,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
         // happen in (steps >= 0, rounding monotone), so the taper is bit for bit the search's below;
         // values past maxHeight() are written only from voxels at or under it, as there. Isolated: a
         // thread waiting here runs no other layer, which would reuse its cells.
-        thread_local std::vector<std::uint8_t> queuedScratch;
-        queuedScratch.assign(box.size(), 0);
-        // This thread's scratch, by reference: named inside the loop, a thread_local is the helper's own.
-        std::vector<Cell>& grid = cells;
-        std::vector<std::uint8_t>& queued = queuedScratch;
+        std::uint8_t* queued = cells.queued();
         tbb::this_task_arena::isolate([&] {
             std::vector<std::size_t> frontier = seeds;
             while (!frontier.empty()) {
@@ -494,15 +613,15 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
                     for (std::size_t f = r.begin(); f != r.end(); ++f) {
                         const std::size_t at = frontier[f];
                         float h;
-                        __atomic_load(&grid[at].highest, &h, __ATOMIC_RELAXED);
+                        __atomic_load(&cells[at].highest, &h, __ATOMIC_RELAXED);
                         if (double(h) > mMaxHeight) continue;
-                        const float slack = grid[at].slack;
+                        const float slack = cells[at].slack;
                         for (int k = 0; k < 26; ++k) {
-                            const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
-                            Cell& other = grid[n];
+                            const std::size_t n = cells.neighbour(at, k);
+                            TaperCell& other = cells[n];
                             float old;
                             __atomic_load(&other.highest, &old, __ATOMIC_RELAXED);
-                            if (old < 0.0f) continue;
+                            if (!cells.isNode(n, old)) continue;
                             float next = h + stepCost(k, slack, other.slack);
                             while (next < old) {
                                 if (__atomic_compare_exchange(&other.highest, &old, &next, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {
@@ -519,19 +638,18 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
                 for (const auto& some : lowered) frontier.insert(frontier.end(), some.begin(), some.end());
             }
         });
-        if (queuedScratch.capacity() > kKeptScratchBytes) std::vector<std::uint8_t>().swap(queuedScratch);
     } else {  // one thread: Dijkstra's search, each voxel settled once
         RadixQueue queue;
         for (const std::size_t at : seeds) queue.push(0.0f, at);
         while (!queue.empty()) {
             const auto [h, at] = queue.pop();
             if (double(h) > mMaxHeight) break;
-            const Cell self = cells[at];
+            const TaperCell self = cells[at];
             if (h > self.highest) continue;
             for (int k = 0; k < 26; ++k) {
-                const std::size_t n = std::size_t(std::ptrdiff_t(at) + offsets[k]);
-                Cell& other = cells[n];
-                if (other.highest < 0.0f) continue;
+                const std::size_t n = cells.neighbour(at, k);
+                TaperCell& other = cells[n];
+                if (!cells.isNode(n, other.highest)) continue;
                 const float next = h + stepCost(k, self.slack, other.slack);
                 if (next < other.highest) {
                     other.highest = next;
@@ -540,10 +658,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims)
             }
         }
     }
-    for (Voxel& v : mVoxels) v.rim = cells[box.at(v.ijk)].highest;
-    // A block of tens of millions of voxels (16 million on average, 130 MB of cells, for a 0.4 m layer
-    // on the 512^3 bunny) is not kept: it would stay resident on every thread for the rest of the run.
-    if (cells.capacity() * sizeof(Cell) > kKeptScratchBytes) std::vector<Cell>().swap(cells);
+    for (Voxel& v : mVoxels) v.rim = cells[cells.slot(v.ijk)].highest;
 }
 
 template<typename Body>

@@ -68,20 +68,24 @@ double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, con
 class DrapedLayer
 {
 public:
+    /// How a layer keeps its scratch over a box: the march's values in plan(), the rim taper's cells in
+    /// the constructor (the results are the same).
+    enum class ScratchLayout {
+        BySize,    ///< by z-lines for boxes up to kBlockedScratchVoxels, by blocks past that
+        ByLines,   ///< z-lines: a neighbour is a fixed stride away; fastest
+        ByBlocks,  ///< 8^3 blocks, touched only where the search goes; least memory in a large box
+    };
+
     /// The voxels of layers up to @a widest radius at @a surfacePoint, at most @a maxHeight high (and a
-    /// couple of voxels inside the band), stable for the angle of repose @a angleOfRepose (degrees).
+    /// couple of voxels inside the band), stable for the angle of repose @a angleOfRepose (degrees);
+    /// @a taperLayout keeps the rim taper's cells.
     DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::FloatGrid& solid,
-                const openvdb::Vec3d& surfacePoint, double widest, double angleOfRepose, double maxHeight);
+                const openvdb::Vec3d& surfacePoint, double widest, double angleOfRepose, double maxHeight,
+                ScratchLayout taperLayout = ScratchLayout::BySize);
 
     /// The volume (m^3) the layer of radius @a radius (<= widest), profile smoothing @a alpha and centre
     /// height @a height (<= maxHeight()) adds.
     double measure(double radius, double alpha, double height) const;
-    /// How plan() keeps the march's scratch values over the layer's box (the writes are the same).
-    enum class ScratchLayout {
-        BySize,    ///< by z-lines for boxes up to kBlockedScratchVoxels, by blocks past that
-        ByLines,   ///< z-lines: a neighbour is a fixed stride away; fastest
-        ByBlocks,  ///< 8^3 blocks, touched only where the march goes; least memory in a large box
-    };
     /// That layer's writes, and the volume they add.
     DepositPlan plan(double radius, double alpha, double height, ScratchLayout layout = ScratchLayout::BySize) const;
     double maxHeight() const { return mMaxHeight; }
@@ -242,7 +246,11 @@ private:
     static constexpr std::size_t kParallelTaperSeeds = 512;
     /// How far inside the limit slope (degrees) a layer may rise.
     static constexpr double kRimMarginDeg = 5.0;
-    void taperAtRims(const std::vector<openvdb::Coord>& rims);
+    void taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLayout layout);
+    /// The taper's search on @a cells (TaperCellsByLines or ByBlocks, Deposit.cc) from @a seeds among
+    /// @a rims; sets each voxel's rim.
+    template<typename Cells>
+    void taperWith(Cells& cells, const std::vector<openvdb::Coord>& rims, const std::vector<openvdb::Coord>& seeds);
     template<typename Body> void forEachLowered(double radius, double alpha, double height, Body&& body) const;
     template<typename Store> DepositPlan planWith(double radius, double alpha, double height) const;
     template<typename Store> void marchAirAbove(DepositPlan& plan, Store& written) const;

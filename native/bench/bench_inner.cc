@@ -6,6 +6,8 @@
 //   BM_DrapedLayer         one draped layer (DrapedLayer: built, a height fit's measures, its plan)
 //   BM_DrapedLayerFine     one draped layer 21 voxels a radius, its march scratch by lines or blocks
 //   BM_ClosestPoint        a closest-point projection from near a sphere's surface
+//   BM_CollisionFieldBuild the coarse collision field of a 10-voxel band for packages 15 voxels wide
+//   BM_ProbePastTheBand    phi read 10 to 15 voxels off a sphere: by the field, or by a band that wide
 //   BM_FallUntilContact    a wind package's fall, per step
 //   BM_TracePackage        whole traces of packages dropped on level ground, per step
 //   BM_FindDepositSite     the section 4.4 site test at a stable flat site
@@ -15,6 +17,7 @@
 // Timings live here (and in bench/microbench.py), never in pass/fail tests: ctest only checks that the
 // benchmarks run and pass their own untimed sanity checks (micro_benchmarks_run).
 
+#include "CollisionField.h"
 #include "Deposit.h"
 #include "Package.h"
 #include "PackageTracer.h"
@@ -358,6 +361,67 @@ void BM_ClosestPoint(benchmark::State& state)
     state.counters["max_error_mm"] = worst * 1e3;
 }
 BENCHMARK(BM_ClosestPoint)->Unit(benchmark::kNanosecond)->UseRealTime();
+
+// ---- 3b. the coarse collision field -------------------------------------------------------------------------
+
+constexpr double kWideRadius = 0.3;  // packages 15 voxels wide: past the 10-voxel fine band
+
+/// The sphere's level set with the fine band (10 voxels) or the band of r / dx + 2 (17) for kWideRadius.
+const openvdb::FloatGrid& sphereWithBand(bool wide)
+{
+    auto scan = [](double halfWidth) {
+        ScanOptions o = scanOptions();
+        o.halfWidthVoxels = halfWidth;
+        return scanConvert({test::sphere(kSphereRadius, Vec3d(0.0))}, o);
+    };
+    static const openvdb::FloatGrid::Ptr fine = scan(Simulation::requiredHalfWidth(kWideRadius, kVoxel));
+    static const openvdb::FloatGrid::Ptr wideBand = scan(std::ceil(kWideRadius / kVoxel) + 2.0);
+    return wide ? *wideBand : *fine;
+}
+
+/// CollisionField::build() on the sphere's 10-voxel band: what a frame pays after each re-initialization.
+void BM_CollisionFieldBuild(benchmark::State& state)
+{
+    const openvdb::FloatGrid& fine = sphereWithBand(false);
+    std::shared_ptr<const CollisionField> field;
+    for (auto _ : state) {
+        field = CollisionField::build(fine, kWideRadius);
+        benchmark::DoNotOptimize(field.get());
+    }
+    state.counters["coarse_voxels"] = double(field->grid().activeVoxelCount());
+    state.counters["fine_voxels"] = double(fine.activeVoxelCount());
+}
+BENCHMARK(BM_CollisionFieldBuild)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// SurfaceProbe::value() at seeded random points 10 to 15 voxels off the sphere, where the contact
+/// test reads: arg 1 on the 10-voxel band with the collision field (past the trusted width, two
+/// stencils), arg 0 on a band of r / dx + 2 voxels (one). Untimed check: the value is the distance.
+void BM_ProbePastTheBand(benchmark::State& state)
+{
+    const bool field = state.range(0) != 0;
+    const openvdb::FloatGrid& grid = sphereWithBand(!field);
+    const auto coarse = field ? CollisionField::build(grid, kWideRadius) : nullptr;
+    std::vector<Vec3d> points(4096);
+    Random random(5);
+    for (Vec3d& p : points) {
+        const double z = 2.0 * random.uniform() - 1.0, a = 2.0 * M_PI * random.uniform();
+        const double s = std::sqrt(1.0 - z * z);
+        p = Vec3d(s * std::cos(a), s * std::sin(a), z) * (kSphereRadius + (10.0 + 5.0 * random.uniform()) * kVoxel);
+    }
+    SurfaceProbe probe(grid, coarse.get());
+    std::size_t next = 0;
+    for (auto _ : state) {
+        benchmark::DoNotOptimize(probe.value(points[next]));
+        next = (next + 1) % points.size();
+    }
+    double worst = 0.0;
+    for (const Vec3d& p : points) worst = std::max(worst, std::abs(probe.value(p) - (p.length() - kSphereRadius)));
+    // Fast sweeping is first order: 0.6 voxels off at worst on this 0.5 m sphere (0.15 coarse voxels).
+    if (worst > kVoxel) state.SkipWithError("the probe's distances past the band are off by more than a voxel");
+    state.counters["reads/s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+    state.counters["max_error_mm"] = worst * 1e3;
+}
+BENCHMARK(BM_ProbePastTheBand)->ArgName("field")->Arg(0)->Arg(1)->Unit(benchmark::kNanosecond)->UseRealTime();
 
 // ---- 4. package steps ---------------------------------------------------------------------------------------
 

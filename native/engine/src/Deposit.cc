@@ -457,19 +457,13 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
             }
         }
     }
+    std::vector<openvdb::Coord>().swap(frontier);  // a layer's memory peaks below: not kept through it
     // The feet, in parallel (each voxel's is its own; the order of mVoxels stays the flood's).
     std::vector<Foot> feet(near.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, near.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
         auto acc = mPhi.reader(surface);
         for (std::size_t i = r.begin(); i != r.end(); ++i) feet[i] = footOf(acc, near[i], nearOld[i]);
     });
-    std::vector<openvdb::Coord> rims;  // voxels near the surface whose foot is past the limit
-    for (std::size_t i = 0; i < near.size(); ++i) {
-        const Foot& foot = feet[i];
-        if (foot.stable > 0.0) mVoxels.push_back({near[i], nearOld[i], float(foot.distance), float(foot.stable), float(foot.slack)});
-        else rims.push_back(near[i]);
-    }
-
     // The objects' voxels under the new snow, so phi_D stays a distance through the old surface (left
     // as they were, the object's skin stayed near zero under the snow, and OpenVDB's volume measure
     // counted it as surface): those within the reach whose nearest face (read off phi_S) lies against
@@ -512,6 +506,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     });
     std::vector<Under> under;
     for (const auto& some : found) under.insert(under.end(), some.begin(), some.end());
+    found.clear();
     auto treeOrder = [](const openvdb::Coord& c) {  // root (4096), internal (128, 8) and leaf offsets
         auto part = [&](int shift, int bits) {
             const int m = (1 << bits) - 1;
@@ -523,6 +518,20 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     order.reserve(under.size());
     for (std::size_t i = 0; i < under.size(); ++i) order.emplace_back(treeOrder(under[i].ijk), i);
     std::sort(order.begin(), order.end());
+    // The free voxels first, in the flood's order, then the objects' under them in the tree's: sized
+    // once (grown by doubling, the two lists took up to twice their size at a layer's peak).
+    std::size_t stable = 0;
+    for (const Foot& foot : feet) stable += foot.stable > 0.0;
+    mVoxels.reserve(stable + under.size());
+    std::vector<openvdb::Coord> rims;  // voxels near the surface whose foot is past the limit
+    rims.reserve(near.size() - stable);
+    for (std::size_t i = 0; i < near.size(); ++i) {
+        const Foot& foot = feet[i];
+        if (foot.stable > 0.0) mVoxels.push_back({near[i], nearOld[i], float(foot.distance), float(foot.stable), float(foot.slack)});
+        else rims.push_back(near[i]);
+    }
+    std::vector<Foot>().swap(feet);
+    std::vector<float>().swap(nearOld);
     for (const auto& [key, i] : order) {
         const Under& u = under[i];
         mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});

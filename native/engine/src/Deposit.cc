@@ -1,6 +1,8 @@
 #include "Deposit.h"
 
 #include "BoxBits.h"
+#include "RadixQueue.h"
+#include "TaperCells.h"
 
 #include "snow/AngleOfRepose.h"
 
@@ -99,53 +101,6 @@ inline float trilinear(const ValuesT& values, const openvdb::Vec3d& xyz)
                 lerp(lerp(v[1][0][0], v[1][0][1], uvw[2]), lerp(v[1][1][0], v[1][1][1], uvw[2]), uvw[1]), uvw[0]);
 }
 
-/// A monotone priority queue of voxels (a radix heap) by non-negative float key: each key pushed is at
-/// least the last one popped, as in a Dijkstra search with steps >= 0. Non-negative floats order as
-/// their bits do; a key goes to the bucket of the highest bit in which it differs from the last popped
-/// key, and a push or pop costs O(1) amortized instead of a binary heap's O(log n) cache misses.
-class RadixQueue
-{
-public:
-    bool empty() const { return mCount == 0; }
-    void push(float key, std::size_t value)
-    {
-        const std::uint32_t bits = toBits(key);
-        mBuckets[bucketOf(bits)].emplace_back(bits, value);
-        ++mCount;
-    }
-    /// The entry with the least key (any of them, when several share it).
-    std::pair<float, std::size_t> pop()
-    {
-        if (mBuckets[0].empty()) {
-            int i = 1;
-            while (mBuckets[i].empty()) ++i;
-            std::uint32_t least = std::numeric_limits<std::uint32_t>::max();
-            for (const auto& entry : mBuckets[i]) least = std::min(least, entry.first);
-            mLast = least;
-            for (const auto& entry : mBuckets[i]) mBuckets[bucketOf(entry.first)].push_back(entry);  // all lower
-            mBuckets[i].clear();
-        }
-        const auto [bits, value] = mBuckets[0].back();
-        mBuckets[0].pop_back();
-        --mCount;
-        float key;
-        std::memcpy(&key, &bits, sizeof key);
-        return {key, value};
-    }
-
-private:
-    static std::uint32_t toBits(float key)
-    {
-        std::uint32_t bits;
-        std::memcpy(&bits, &key, sizeof bits);
-        return bits;
-    }
-    int bucketOf(std::uint32_t bits) const { return bits == mLast ? 0 : 32 - __builtin_clz(bits ^ mLast); }
-    std::vector<std::pair<std::uint32_t, std::size_t>> mBuckets[33];
-    std::uint32_t mLast = 0;
-    std::size_t mCount = 0;
-};
-
 /// A box voxel's index and its value, smallest value first (ties by index, which orders as the
 /// coordinates do, so the order never depends on anything but the grid): the fast march's frontier.
 struct LaterEntry
@@ -156,123 +111,6 @@ struct LaterEntry
     }
 };
 using NearestFirst = std::priority_queue<std::pair<float, std::size_t>, std::vector<std::pair<float, std::size_t>>, LaterEntry>;
-
-
-/// What the rim taper's search keeps for a voxel: the highest layer its way from a rim allows, and the
-/// slack (tan of the slope the limit leaves) its steps are weighed by.
-struct TaperCell
-{
-    float highest;
-    float slack;
-};
-
-/// The 26 neighbour directions of the taper's search, in the order its steps are tried.
-inline openvdb::Coord taperDirection(int k)
-{
-    const int n = k < 13 ? k : k + 1;  // the centre (13) left out
-    return openvdb::Coord(n / 9 - 1, (n / 3) % 3 - 1, n % 3 - 1);
-}
-
-/// The taper's cells by z-lines over the nodes' box (grown by one voxel): a neighbour is a fixed offset
-/// away. A cell with highest < 0 is no node. Kept from layer to layer per thread.
-class TaperCellsByLines
-{
-public:
-    TaperCellsByLines(std::vector<TaperCell>& cells, std::vector<std::uint8_t>& queued, const openvdb::Coord& lo,
-                      const openvdb::Coord& dim)
-        : mCells(cells), mQueued(queued), mLo(lo), mDim(dim)
-    {
-        mCells.assign(std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]), TaperCell{-1.0f, 0.0f});
-        for (int k = 0; k < 26; ++k) {
-            const openvdb::Coord d = taperDirection(k);
-            mOffsets[k] = (std::ptrdiff_t(d[0]) * dim[1] + d[1]) * dim[2] + d[2];
-        }
-    }
-    std::size_t slot(const openvdb::Coord& ijk) const
-    {
-        return (std::size_t(ijk[0] - mLo[0]) * std::size_t(mDim[1]) + std::size_t(ijk[1] - mLo[1])) * std::size_t(mDim[2]) +
-               std::size_t(ijk[2] - mLo[2]);
-    }
-    std::size_t neighbour(std::size_t at, int k) const { return std::size_t(std::ptrdiff_t(at) + mOffsets[k]); }
-    void addNode(std::size_t at, TaperCell cell) { mCells[at] = cell; }
-    /// Whether the cell at @a at, whose highest reads @a highest, is a node.
-    static bool isNode(std::size_t, float highest) { return highest >= 0.0f; }
-    TaperCell& operator[](std::size_t at) { return mCells[at]; }
-    /// A byte a cell for the parallel rounds, zeroed.
-    std::uint8_t* queued()
-    {
-        mQueued.assign(mCells.size(), 0);
-        return mQueued.data();
-    }
-
-private:
-    std::vector<TaperCell>& mCells;
-    std::vector<std::uint8_t>& mQueued;
-    openvdb::Coord mLo, mDim;
-    std::ptrdiff_t mOffsets[26];
-};
-
-/// The taper's cells by 8^3 blocks (z fastest) of the nodes' box, zero pages until touched: only the
-/// blocks holding nodes and their neighbours are ever faulted in. By z-lines, a 0.4 m layer's nodes on
-/// the 512^3 bunny (a shell over a box of 16 million voxels on average) touched a page in nearly every
-/// column, and the cells took 128 MB a layer. Which cells are nodes is kept in bits.
-class TaperCellsByBlocks
-{
-public:
-    TaperCellsByBlocks(const openvdb::Coord& lo, const openvdb::Coord& dim)
-        : mBlockLo(lo[0] >> 3, lo[1] >> 3, lo[2] >> 3)
-    {
-        const openvdb::Coord hi = lo + dim - openvdb::Coord(1);
-        mBlockDim = openvdb::Coord(hi[0] >> 3, hi[1] >> 3, hi[2] >> 3) - mBlockLo + openvdb::Coord(1);
-        mSlots = (std::size_t(mBlockDim[0]) * std::size_t(mBlockDim[1]) * std::size_t(mBlockDim[2])) << 9;
-        mCells.reset(static_cast<TaperCell*>(std::calloc(mSlots, sizeof(TaperCell))));
-        if (!mCells) throw std::bad_alloc();
-        mNodes.assign((mSlots + 63) / 64, 0);
-    }
-    std::size_t slot(const openvdb::Coord& ijk) const
-    {
-        const std::size_t block = (std::size_t((ijk[0] >> 3) - mBlockLo[0]) * std::size_t(mBlockDim[1]) +
-                                   std::size_t((ijk[1] >> 3) - mBlockLo[1])) * std::size_t(mBlockDim[2]) +
-                                  std::size_t((ijk[2] >> 3) - mBlockLo[2]);
-        return (block << 9) | std::size_t(((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
-    }
-    /// Within a block a fixed step; across a face, the next block's slot.
-    std::size_t neighbour(std::size_t at, int k) const
-    {
-        const openvdb::Coord d = taperDirection(k);
-        const int x = int((at >> 6) & 7) + d[0], y = int((at >> 3) & 7) + d[1], z = int(at & 7) + d[2];
-        if (unsigned(x) < 8u && unsigned(y) < 8u && unsigned(z) < 8u) {
-            return std::size_t(std::ptrdiff_t(at) + (d[0] << 6) + (d[1] << 3) + d[2]);
-        }
-        std::size_t block = at >> 9;
-        const std::size_t bz = block % std::size_t(mBlockDim[2]), rest = block / std::size_t(mBlockDim[2]);
-        const std::size_t by = rest % std::size_t(mBlockDim[1]), bx = rest / std::size_t(mBlockDim[1]);
-        block = (std::size_t(std::ptrdiff_t(bx) + (x >> 3)) * std::size_t(mBlockDim[1]) + std::size_t(std::ptrdiff_t(by) + (y >> 3))) *
-                    std::size_t(mBlockDim[2]) + std::size_t(std::ptrdiff_t(bz) + (z >> 3));
-        return (block << 9) | std::size_t(((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
-    }
-    void addNode(std::size_t at, TaperCell cell)
-    {
-        mCells.get()[at] = cell;
-        mNodes[at >> 6] |= std::uint64_t(1) << (at & 63);
-    }
-    bool isNode(std::size_t at, float) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
-    TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
-    std::uint8_t* queued()
-    {
-        mQueued.reset(static_cast<std::uint8_t*>(std::calloc(mSlots, 1)));
-        if (!mQueued) throw std::bad_alloc();
-        return mQueued.get();
-    }
-
-private:
-    struct Free { void operator()(void* p) const { std::free(p); } };
-    openvdb::Coord mBlockLo, mBlockDim;
-    std::size_t mSlots = 0;
-    std::unique_ptr<TaperCell[], Free> mCells;
-    std::unique_ptr<std::uint8_t[], Free> mQueued;
-    std::vector<std::uint64_t> mNodes;
-};
 
 } // namespace
 

@@ -33,9 +33,7 @@ public:
     /// phi at a world point.
     double value(const openvdb::Vec3d& p)
     {
-        const openvdb::Vec3d xyz = p * mInvDx;
-        mStencil.moveTo(xyz);
-        const double fine = mStencil.interpolation(xyz);
+        const double fine = fineValue(p);
         if (!mCoarse || std::abs(fine) < mTrust) return fine;
         const openvdb::Vec3d coarse = p * mInvH;
         mCoarse->moveTo(coarse);

@@ -238,12 +238,12 @@ def estimate_bake(meshes: Sequence[Any], settings: Mapping[str, Any], *, interru
                                  f"refuse it; use a larger voxel size", **common)
     # Packages wider than the band reads: the engine's coarse collision field, refused above its budget.
     collision = int(_core.estimate_collision_bytes(meshes, dx, radius))
-    if collision > min(memory_budget, COLLISION_BUDGET):
+    if collision > COLLISION_BUDGET:
         return BakeEstimate(voxels=guessed, memory_bytes=collision, packages=None, scan_seconds=None,
                             frame_seconds=None, probe_voxel_size=None, probe_seconds=0.0,
-                            note=f"over the memory budget of {size(min(memory_budget, COLLISION_BUDGET))}: the "
-                                 f"collision field for packages of radius {radius:g} m will be refused; use a "
-                                 f"smaller package radius", **common)
+                            note=f"over the memory budget of {size(COLLISION_BUDGET)}: the collision field for "
+                                 f"packages of radius {radius:g} m will be refused; use a smaller package radius",
+                            **common)
     started = time.perf_counter()
     lo, hi = _bounds(meshes)
     patch_area = (hi[0] - lo[0]) * (hi[1] - lo[1])

@@ -46,6 +46,12 @@ constexpr double kDefaultMinVoxels = 0.25;
 // the depth map differs by 0.036 m on average, half what another seed changes (0.072 m).
 constexpr double kWindResolveShare = 0.01;
 
+// The share of phi_D's voxels the re-initializations may change before the collision field is built
+// again within a frame. The default rule's batches on the paper scenes change 16-46% each (Figures 10
+// and 11 run one batch a frame); the paper's rule's batches of small deposits 5-6% on Figure 10 and far
+// less on a slab with 10-voxel packages.
+constexpr double kCollisionRefreshShare = 0.02;
+
 class Stopwatch
 {
 public:
@@ -460,13 +466,19 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     std::shared_ptr<WindField> wind = updatedWind(*work, run.stats, interrupter);
     run.context.wind = wind.get();
     stage.lap();  // the solve is timed by itself (stats.wind.seconds), not as emission
-    // A narrow phi_D answers the contact test's long reach from a coarse field, rebuilt whenever the
-    // snow has changed and been re-initialized, before the next batch is traced.
+    // A narrow phi_D answers the contact test's long reach from a coarse field, built at the start of the
+    // frame and again, before the next batch is traced, once the re-initializations since the last
+    // build have changed kCollisionRefreshShare of phi_D's voxels. Snow it has not seen yet is safe
+    // (SurfaceProbe::maxStep): a package meets it at the fine band's edge instead of a radius away.
+    // Rebuilt after every batch, the paper's rule (thousands of batches of small deposits a frame on a
+    // slab with 10-voxel packages) spent three quarters of its time on it.
     std::shared_ptr<const _internal::CollisionField> coarse;
+    std::int64_t unseen = 0;  // voxels re-initialized since the field was built
     auto refreshCoarse = [&] {
         if (!_internal::CollisionField::neededFor(*work, mSettings.radius)) return;
         coarse = _internal::CollisionField::build(*work, mSettings.radius, interrupter);
         run.context.coarse = coarse.get();
+        unseen = 0;
         run.stats.timeCollision += stage.lap();
     };
     refreshCoarse();
@@ -544,14 +556,19 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         run.stats.timeDeposit += stage.lap();
 
         if (pending >= mSettings.bufferSize || run.queue.empty()) {
-            run.stats.reinitVoxels += std::int64_t(reinitializeLayers(*work, changed.layers, interrupter));
-            run.stats.reinitVoxels += std::int64_t(reinitialize(*work, changed.deposits, interrupter));
+            const std::int64_t reinitialized = std::int64_t(reinitializeLayers(*work, changed.layers, interrupter)) +
+                                               std::int64_t(reinitialize(*work, changed.deposits, interrupter));
+            run.stats.reinitVoxels += reinitialized;
+            unseen += reinitialized;
             changed.layers.clear();
             changed.deposits.clear();
             pending = 0;
             ++run.stats.batches;
             run.stats.timeReinit += stage.lap();
-            if (!run.queue.empty()) refreshCoarse();
+            if (coarse && !run.queue.empty() &&
+                double(unseen) >= kCollisionRefreshShare * double(work->activeVoxelCount())) {
+                refreshCoarse();
+            }
         }
         throwIfCanceled(interrupter);
     }

@@ -25,10 +25,10 @@ constexpr int kMaxCoarsening = 4;
 ///
 /// Built from the fine band alone: the coarse voxels whose centres (which are fine voxel centres) lie
 /// within the fine band's trusted width take its values exactly; OpenVDB's fast sweeping
-/// (tools::dilateSdf) extends them outwards to the coarse band. It is refreshed after each
-/// re-initialization; between two refreshes new snow makes it overstate distances by what grew since,
-/// which the probe bounds (SurfaceProbe::safeStep): no step can carry a package past the fine band, where
-/// the fine values decide.
+/// (tools::dilateSdf) extends them outwards to the coarse band. A frame builds it at its start and again
+/// once enough of phi_D has changed (Buildup.cc, kCollisionRefreshShare); between two builds new snow
+/// makes it overstate distances by what grew since, which the probe bounds (SurfaceProbe::maxStep): no
+/// step can carry a package past the fine band, where the fine values decide.
 class CollisionField
 {
 public:

@@ -77,8 +77,8 @@ struct FrameStats
     double volumeLost = 0.0;       ///< carried out of the domain
     double volumeDiscarded = 0.0;  ///< remainders at or below the minimum package volume
     double timeEmit = 0.0, timeTrace = 0.0, timeDeposit = 0.0, timeReinit = 0.0, timeTotal = 0.0;
-    /// Building the coarse collision field, once a frame and after each re-initialization (0 where phi_D's
-    /// band covers the contact test itself).
+    /// Building the coarse collision field: at the frame's start, and after a re-initialization once 2%
+    /// of phi_D has changed since the last build (0 where phi_D's band covers the contact test itself).
     double timeCollision = 0.0;
     std::int64_t batches = 0;      ///< re-initializations (one per full propagation buffer)
     std::int64_t reinitVoxels = 0; ///< voxels in the re-initialization masks, summed over batches

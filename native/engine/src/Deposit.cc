@@ -404,7 +404,7 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLa
     for (const openvdb::Coord& ijk : rims) {
         if (besideLayer.test(ijk[0] - box.lo[0], ijk[1] - box.lo[1], ijk[2] - box.lo[2])) seeds.push_back(ijk);
     }
-    if (layout == ScratchLayout::ByBlocks || (layout == ScratchLayout::BySize && box.size() > kBlockedScratchVoxels)) {
+    if (byBlocks(layout, box.size())) {
         TaperCellsByBlocks cells(box.lo, box.dim);
         taperWith(cells, rims, seeds);
         return;
@@ -536,13 +536,8 @@ DrapedLayer::WrittenByLines::WrittenByLines(const Box& box)
 }
 
 DrapedLayer::WrittenByBlocks::WrittenByBlocks(const Box& box)
-    : mBlockLo(box.lo[0] >> 3, box.lo[1] >> 3, box.lo[2] >> 3)
+    : mSlots(box.lo, box.dim), mValue(new float[mSlots.count()]), mFlags(mSlots.count(), 0)
 {
-    const openvdb::Coord hi = box.lo + box.dim - openvdb::Coord(1);
-    mBlockDim = openvdb::Coord(hi[0] >> 3, hi[1] >> 3, hi[2] >> 3) - mBlockLo + openvdb::Coord(1);
-    const std::size_t blocks = std::size_t(mBlockDim[0]) * std::size_t(mBlockDim[1]) * std::size_t(mBlockDim[2]);
-    mValue.reset(new float[blocks << 9]);
-    mFlags.assign(blocks << 9, 0);
 }
 
 template<typename Store>
@@ -637,9 +632,8 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
 
 DepositPlan DrapedLayer::plan(double radius, double alpha, double height, ScratchLayout layout) const
 {
-    const bool blocks = layout == ScratchLayout::ByBlocks ||
-                        (layout == ScratchLayout::BySize && mBox.size() > kBlockedScratchVoxels);
-    return blocks ? planWith<WrittenByBlocks>(radius, alpha, height) : planWith<WrittenByLines>(radius, alpha, height);
+    return byBlocks(layout, mBox.size()) ? planWith<WrittenByBlocks>(radius, alpha, height)
+                                         : planWith<WrittenByLines>(radius, alpha, height);
 }
 
 template<typename Store>

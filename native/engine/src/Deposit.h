@@ -3,6 +3,7 @@
 // what a batch of them changed is MaskedReinitializer.h's.
 #pragma once
 
+#include "BlockSlots.h"
 #include "MaskedReinitializer.h"
 #include "Package.h"
 
@@ -210,13 +211,7 @@ private:
     {
     public:
         explicit WrittenByBlocks(const Box& box);
-        std::size_t slot(const openvdb::Coord& ijk) const
-        {
-            const std::size_t block = (std::size_t((ijk[0] >> 3) - mBlockLo[0]) * std::size_t(mBlockDim[1]) +
-                                       std::size_t((ijk[1] >> 3) - mBlockLo[1])) * std::size_t(mBlockDim[2]) +
-                                      std::size_t((ijk[2] >> 3) - mBlockLo[2]);
-            return (block << 9) | std::size_t(((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
-        }
+        std::size_t slot(const openvdb::Coord& ijk) const { return mSlots.slot(ijk); }
         /// Within a block (seven times in eight) a fixed step, no recomputation.
         std::size_t step(std::size_t slot, const openvdb::Coord& ijk, int axis, int side) const
         {
@@ -229,7 +224,7 @@ private:
         std::uint8_t& flags(std::size_t slot) { return mFlags[slot]; }
 
     private:
-        openvdb::Coord mBlockLo, mBlockDim;
+        BlockSlots mSlots;
         std::unique_ptr<float[]> mValue;
         std::vector<std::uint8_t> mFlags;
     };
@@ -240,6 +235,11 @@ private:
     /// frames) in the same time. The paper scenes' boxes are far below (Figure 10's 0.5, Figure 11's
     /// 2.8 million voxels).
     static constexpr std::size_t kBlockedScratchVoxels = std::size_t(16) << 20;
+    /// Whether scratch over @a voxels voxels is kept by blocks under @a layout.
+    static bool byBlocks(ScratchLayout layout, std::size_t voxels)
+    {
+        return layout == ScratchLayout::ByBlocks || (layout == ScratchLayout::BySize && voxels > kBlockedScratchVoxels);
+    }
     /// The most scratch memory (bytes) a thread keeps from one layer to the next.
     static constexpr std::size_t kKeptScratchBytes = std::size_t(64) << 20;
     /// Rims that start the taper's search, from which it runs in parallel rounds (on 2 threads or more).

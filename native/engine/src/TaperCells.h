@@ -3,6 +3,8 @@
 // neighbour(slot, k) its k-th of 26 neighbours.
 #pragma once
 
+#include "BlockSlots.h"
+
 #include <openvdb/openvdb.h>
 
 #include <cstddef>
@@ -75,23 +77,13 @@ private:
 class TaperCellsByBlocks
 {
 public:
-    TaperCellsByBlocks(const openvdb::Coord& lo, const openvdb::Coord& dim)
-        : mBlockLo(lo[0] >> 3, lo[1] >> 3, lo[2] >> 3)
+    TaperCellsByBlocks(const openvdb::Coord& lo, const openvdb::Coord& dim) : mSlots(lo, dim)
     {
-        const openvdb::Coord hi = lo + dim - openvdb::Coord(1);
-        mBlockDim = openvdb::Coord(hi[0] >> 3, hi[1] >> 3, hi[2] >> 3) - mBlockLo + openvdb::Coord(1);
-        mSlots = (std::size_t(mBlockDim[0]) * std::size_t(mBlockDim[1]) * std::size_t(mBlockDim[2])) << 9;
-        mCells.reset(static_cast<TaperCell*>(std::calloc(mSlots, sizeof(TaperCell))));
+        mCells.reset(static_cast<TaperCell*>(std::calloc(mSlots.count(), sizeof(TaperCell))));
         if (!mCells) throw std::bad_alloc();
-        mNodes.assign((mSlots + 63) / 64, 0);
+        mNodes.assign((mSlots.count() + 63) / 64, 0);
     }
-    std::size_t slot(const openvdb::Coord& ijk) const
-    {
-        const std::size_t block = (std::size_t((ijk[0] >> 3) - mBlockLo[0]) * std::size_t(mBlockDim[1]) +
-                                   std::size_t((ijk[1] >> 3) - mBlockLo[1])) * std::size_t(mBlockDim[2]) +
-                                  std::size_t((ijk[2] >> 3) - mBlockLo[2]);
-        return (block << 9) | std::size_t(((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
-    }
+    std::size_t slot(const openvdb::Coord& ijk) const { return mSlots.slot(ijk); }
     /// Within a block a fixed step; across a face, the next block's slot.
     std::size_t neighbour(std::size_t at, int k) const
     {
@@ -101,10 +93,10 @@ public:
             return std::size_t(std::ptrdiff_t(at) + (d[0] << 6) + (d[1] << 3) + d[2]);
         }
         std::size_t block = at >> 9;
-        const std::size_t bz = block % std::size_t(mBlockDim[2]), rest = block / std::size_t(mBlockDim[2]);
-        const std::size_t by = rest % std::size_t(mBlockDim[1]), bx = rest / std::size_t(mBlockDim[1]);
-        block = (std::size_t(std::ptrdiff_t(bx) + (x >> 3)) * std::size_t(mBlockDim[1]) + std::size_t(std::ptrdiff_t(by) + (y >> 3))) *
-                    std::size_t(mBlockDim[2]) + std::size_t(std::ptrdiff_t(bz) + (z >> 3));
+        const std::size_t nz = std::size_t(mSlots.blockDim[2]), ny = std::size_t(mSlots.blockDim[1]);
+        const std::size_t bz = block % nz, rest = block / nz, by = rest % ny, bx = rest / ny;
+        block = (std::size_t(std::ptrdiff_t(bx) + (x >> 3)) * ny + std::size_t(std::ptrdiff_t(by) + (y >> 3))) * nz +
+                std::size_t(std::ptrdiff_t(bz) + (z >> 3));
         return (block << 9) | std::size_t(((x & 7) << 6) | ((y & 7) << 3) | (z & 7));
     }
     void addNode(std::size_t at, TaperCell cell)
@@ -116,15 +108,14 @@ public:
     TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
     std::uint8_t* queued()
     {
-        mQueued.reset(static_cast<std::uint8_t*>(std::calloc(mSlots, 1)));
+        mQueued.reset(static_cast<std::uint8_t*>(std::calloc(mSlots.count(), 1)));
         if (!mQueued) throw std::bad_alloc();
         return mQueued.get();
     }
 
 private:
     struct Free { void operator()(void* p) const { std::free(p); } };
-    openvdb::Coord mBlockLo, mBlockDim;
-    std::size_t mSlots = 0;
+    BlockSlots mSlots;
     std::unique_ptr<TaperCell[], Free> mCells;
     std::unique_ptr<std::uint8_t[], Free> mQueued;
     std::vector<std::uint64_t> mNodes;

@@ -5,6 +5,7 @@
 //   BM_ReinitializeChanged the masked re-initialization after a full buffer of 128 deposits
 //   BM_DrapedLayer         one draped layer (DrapedLayer: built, a height fit's measures, its plan)
 //   BM_DrapedLayerFine     one draped layer 21 voxels a radius, its march scratch by lines or blocks
+//   BM_DrapedLayerFig10    one draped layer at Figure 10's scale (r = 10.7 voxels) on a ball's flank
 //   BM_ClosestPoint        a closest-point projection from near a sphere's surface
 //   BM_CollisionFieldBuild the coarse collision field of a 10-voxel band for packages 15 voxels wide
 //   BM_ProbePastTheBand    phi read 10 to 15 voxels off a sphere: by the field, or by a band that wide
@@ -324,6 +325,40 @@ void BM_DrapedLayerFine(benchmark::State& state)
     state.counters["ns/write"] = benchmark::Counter(writes, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_DrapedLayerFine)->ArgName("blocks")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// One draped layer at the Figure 10 bunny's scale, where its deposits spend their time: r = 0.1 m at
+/// dx = 1.2/128 m (10.7 voxels), kHoldMaxDomain package radii wide, on a 0.3 m ball 40 degrees from its
+/// top, built, measured as drapeLayer() does (five radii, a height fit) and planned at full height.
+/// Every layer of a 12-frame run there ended at the widest radius, 94% of them at full height.
+void BM_DrapedLayerFig10(benchmark::State& state)
+{
+    constexpr double r = 0.1, ball = 0.3;
+    static const openvdb::FloatGrid::Ptr field = [] {
+        ScanOptions o;
+        o.voxelSize = 1.2 / 128.0;
+        o.halfWidthVoxels = Simulation::requiredHalfWidth(r, o.voxelSize);
+        return scanConvert({test::sphere(ball, Vec3d(0.0))}, o);
+    }();
+    const double a = 40.0 * M_PI / 180.0, dx = field->voxelSize()[0];
+    const Vec3d site(ball * std::sin(a), 0.0, ball * std::cos(a));
+    const double widest = kHoldMaxDomain * r, aor = angleOfRepose(BuildupSettings().temperature);
+    double writes = 0.0;
+    for (auto _ : state) {
+        const DrapedLayer layer(*field, *field, site, widest, aor, kHoldDrapeVoxels * dx);
+        double measured = 0.0;
+        for (double radius = kHoldDomain * r; radius < widest; radius = std::min(radius * 1.25, widest)) {
+            measured += layer.measure(radius, 0.8, layer.maxHeight());
+        }
+        for (int i = 1; i <= 8; ++i) measured += layer.measure(widest, 0.8, layer.maxHeight() * i / 8.0);
+        const DepositPlan plan = layer.plan(widest, 0.8, layer.maxHeight());
+        benchmark::DoNotOptimize(measured);
+        if (!(plan.added > 0.0)) state.SkipWithError("the layer added nothing");
+        writes += double(plan.writes.size());
+    }
+    state.counters["writes"] = benchmark::Counter(writes, benchmark::Counter::kAvgIterations);
+    state.counters["ns/write"] = benchmark::Counter(writes, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_DrapedLayerFig10)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // ---- 3. a closest-point projection -----------------------------------------------------------------------
 

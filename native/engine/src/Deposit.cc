@@ -529,10 +529,38 @@ double DrapedLayer::measure(double radius, double alpha, double height) const
     return added * mDx * mDx * mDx;
 }
 
-DrapedLayer::WrittenByLines::WrittenByLines(const Box& box)
-    : mBox(box), mStride{std::ptrdiff_t(box.dim[1]) * box.dim[2], box.dim[2], 1}, mValue(new float[box.size()]),
-      mFlags(box.size(), 0)
+namespace {
+/// WrittenByLines' storage, one per thread.
+struct MarchScratch
 {
+    std::unique_ptr<float[]> value;
+    std::size_t capacity = 0;  ///< of value, in floats
+    std::vector<std::uint8_t> flags;
+};
+thread_local MarchScratch tMarchScratch;
+} // namespace
+
+DrapedLayer::WrittenByLines::WrittenByLines(const Box& box)
+    : mBox(box), mStride{std::ptrdiff_t(box.dim[1]) * box.dim[2], box.dim[2], 1}
+{
+    MarchScratch& kept = tMarchScratch;
+    if (kept.capacity < box.size()) {
+        kept.value.reset(new float[box.size()]);
+        kept.capacity = box.size();
+    }
+    kept.flags.assign(box.size(), 0);
+    mValue = kept.value.get();
+    mFlags = kept.flags.data();
+}
+
+DrapedLayer::WrittenByLines::~WrittenByLines()
+{
+    MarchScratch& kept = tMarchScratch;
+    if (kept.capacity * sizeof(float) > kKeptScratchBytes) {
+        kept.value.reset();
+        kept.capacity = 0;
+        std::vector<std::uint8_t>().swap(kept.flags);
+    }
 }
 
 DrapedLayer::WrittenByBlocks::WrittenByBlocks(const Box& box)
@@ -627,6 +655,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
             }
         }
     }
+    plan.writes.reserve(plan.writes.size() + air.size());  // exactly, as planWith()
     for (const openvdb::Coord& ijk : air) plan.writes.emplace_back(ijk, written.value(written.slot(ijk)));
 }
 
@@ -640,6 +669,9 @@ template<typename Store>
 DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) const
 {
     DepositPlan plan;
+    std::size_t lowered = 0;  // counted first: sized exactly, a plan's writes wait for their wave
+    forEachLowered(radius, alpha, height, [&](const Voxel&, float) { ++lowered; });
+    plan.writes.reserve(lowered);
     Store written(mBox);
     forEachLowered(radius, alpha, height, [&](const Voxel& v, float updated) {
         plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);

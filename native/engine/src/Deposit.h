@@ -184,11 +184,16 @@ private:
     {
         enum : std::uint8_t { kWritten = 1, kLoaded = 2, kOpenKnown = 4, kOpen = 8 };
     };
-    /// By z-lines, as the box: a neighbour is a fixed stride away.
+    /// By z-lines, as the box: a neighbour is a fixed stride away. Kept by the thread from one plan to
+    /// the next, up to kKeptScratchBytes (plan() never waits on TBB, so no other plan runs on the thread
+    /// meanwhile): a fresh one was page-faulted in by every plan, 8% of a Figure 10 layer's time.
     class WrittenByLines : public Written
     {
     public:
         explicit WrittenByLines(const Box& box);
+        ~WrittenByLines();
+        WrittenByLines(const WrittenByLines&) = delete;
+        WrittenByLines& operator=(const WrittenByLines&) = delete;
         std::size_t slot(const openvdb::Coord& ijk) const { return mBox.at(ijk); }
         std::size_t step(std::size_t slot, const openvdb::Coord&, int axis, int side) const
         {
@@ -200,8 +205,8 @@ private:
     private:
         Box mBox;
         std::ptrdiff_t mStride[3];
-        std::unique_ptr<float[]> mValue;
-        std::vector<std::uint8_t> mFlags;
+        float* mValue;         ///< the thread's kept values (not filled: flags say which are set)
+        std::uint8_t* mFlags;  ///< the thread's kept flags, zeroed over the box
     };
     /// By leaf-sized blocks (8^3, z fastest) of the box. By z-lines, the march touched a page in nearly
     /// every column of the box over a level ground: 132 MB of values for a 0.4 m layer's box on the

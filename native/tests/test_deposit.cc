@@ -4,6 +4,7 @@
 #include "BoxBits.h"
 #include "Deposit.h"
 #include "FaceDilation.h"
+#include "FootLimits.h"
 
 #include "snow/Error.h"
 #include "snow/Measure.h"
@@ -332,4 +333,22 @@ TEST(Deposit, FaceDilationMatchesOpenVdbs)
     std::size_t differ = 0;
     for (auto it = theirs.cbeginValueOn(); it; ++it) differ += !mine.isValueOn(it.getCoord());
     EXPECT_EQ(differ, 0u);
+}
+
+TEST(Deposit, FootLimitsAgreeWithTheAngleOfReposeRule)
+{
+    // The identity the layer's feet use, against the rule it stands for (ShapeFunction::stableHeight and
+    // the tangent of the slope the limit leaves), over the angles of repose the temperatures give and
+    // past them (no slack at all at 85 degrees and more).
+    for (const double aor : {30.0, 57.32, 74.62, 83.85, 86.0}) {
+        const FootLimits limits(aor, 5.0);
+        for (int i = 0; i <= 2000; ++i) {
+            const double nz = -1.0 + i / 1000.0, theta = std::asin(nz) * 180.0 / M_PI;
+            const double psi = std::min(theta - aor, 90.0 - aor - 5.0);
+            const double slack = psi > 0.0 ? std::tan(psi * M_PI / 180.0) : 0.0;
+            const auto [stable, mine] = limits.at(nz);
+            ASSERT_NEAR(stable, ShapeFunction::stableHeight(1.0, theta, aor), 1e-9) << "aor " << aor << " nz " << nz;
+            ASSERT_NEAR(mine, slack, 1e-9 * std::max(1.0, slack)) << "aor " << aor << " nz " << nz;
+        }
+    }
 }

@@ -1,10 +1,10 @@
 #include "Deposit.h"
 
 #include "BoxBits.h"
+#include "FootLimits.h"
 #include "RadixQueue.h"
 #include "TaperCells.h"
 
-#include "snow/AngleOfRepose.h"
 
 #include <openvdb/tools/Interpolation.h>
 
@@ -265,6 +265,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // of an earlier layer, say) tilted with every step of it, and neighbouring voxels were lowered by
     // amounts a voxel apart, which the next layer's slopes read again.
     struct Foot { double distance, stable, slack; };
+    const FootLimits limits(angleOfRepose, kRimMarginDeg);
     auto footOf = [&](auto& phi, const openvdb::Coord& ijk, float old) {
         const openvdb::Vec3d g = gradient(phi, ijk);
         const double len = g.length();
@@ -273,11 +274,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const openvdb::Vec3d slope = centralSlope(phi, foot);
         const double l = slope.length();
         if (l < 1e-9) return Foot{1e30, 0.0, 0.0};
-        const double theta = surfaceAngle(slope.z() / l);
-        const double stable = ShapeFunction::stableHeight(1.0, theta, angleOfRepose);
-        // How steeply a layer may rise here: the slope the limit leaves (less a margin), as a tangent.
-        const double psi = std::min(theta - angleOfRepose, 90.0 - angleOfRepose - kRimMarginDeg);
-        const double slack = psi > 0.0 ? std::tan(psi * M_PI / 180.0) : 0.0;
+        const auto [stable, slack] = limits.at(slope.z() / l);
         return Foot{(foot * mDx - surfacePoint).length(), stable, slack};
     };
     auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
@@ -627,8 +624,8 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
     auto open = [&](std::size_t s, const openvdb::Coord& n) __attribute__((always_inline)) {
         std::uint8_t& f = written.flags(s);
         if (!(f & Written::kOpenKnown)) {
-            const bool air = !(f & Written::kWritten) && (n.asVec3d() * mDx - mSurfacePoint).length() < mWidest &&
-                             value(s, n) > mReach && objects.getValue(n) > 0.0f;
+            const bool air = !(f & Written::kWritten) && value(s, n) > mReach &&
+                             (n.asVec3d() * mDx - mSurfacePoint).length() < mWidest && objects.getValue(n) > 0.0f;
             f |= air ? Written::kOpenKnown | Written::kOpen : Written::kOpenKnown;
         }
         return bool(f & Written::kOpen);

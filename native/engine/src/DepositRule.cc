@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace snow::_internal {
 
@@ -213,17 +214,35 @@ void drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, Depo
                             kHoldDrapeVoxels * run.context.voxelSize);
     const double top = layer.maxHeight();
     if (top <= 0.0) return;
-    double most = plan.added, radius = 0.0, height = 0.0;
+    std::vector<double> radii;  // narrowest first
     for (double r = kHoldDomain * p.radius();; r = std::min(r * 1.25, widest)) {
-        const double full = layer.measure(r, alpha, top);
-        if (full > target) {
-            radius = r;
-            height = largestBelow([&](double h) { return layer.measure(r, alpha, h); }, 0.0, 0.0, top, full, target,
-                                  run.minVolume);
-            break;
-        }
-        if (full > most) most = full, radius = r, height = top;
+        radii.push_back(r);
         if (r >= widest) break;
+    }
+    // The narrowest domain whose full-height layer holds more than the package, its height fitted; else
+    // the narrowest holding the most. A layer holds no less in a wider domain (each voxel's lowering
+    // grows with the radius, and more voxels take part), so when the widest holds no more than the
+    // package, the narrowest holding the most is found from the wide end: two measures, not five
+    // (nearly every layer on the Figure 10 bunny is such a one), the same domain.
+    const double widestFull = layer.measure(radii.back(), alpha, top);
+    double radius = 0.0, height = 0.0;
+    if (widestFull <= target) {
+        if (!(widestFull > plan.added)) return;
+        std::size_t k = radii.size() - 1;
+        while (k > 0 && !(layer.measure(radii[k - 1], alpha, top) < widestFull)) --k;
+        radius = radii[k], height = top;
+    } else {
+        double most = plan.added;
+        for (const double r : radii) {
+            const double full = r == radii.back() ? widestFull : layer.measure(r, alpha, top);
+            if (full > target) {
+                radius = r;
+                height = largestBelow([&](double h) { return layer.measure(r, alpha, h); }, 0.0, 0.0, top, full, target,
+                                      run.minVolume);
+                break;
+            }
+            if (full > most) most = full, radius = r, height = top;
+        }
     }
     if (radius <= 0.0) return;
     plan = layer.plan(radius, alpha, height);

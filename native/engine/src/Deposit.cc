@@ -5,7 +5,6 @@
 #include "RadixQueue.h"
 #include "TaperCells.h"
 
-
 #include <openvdb/tools/Interpolation.h>
 
 #include <tbb/blocked_range.h>
@@ -580,7 +579,7 @@ DrapedLayer::WrittenByLines::WrittenByLines(const Box& box)
 DrapedLayer::WrittenByLines::~WrittenByLines()
 {
     MarchScratch& kept = tMarchScratch;
-    if (kept.capacity * sizeof(float) > kKeptScratchBytes) {
+    if (kept.capacity * sizeof(float) + kept.flags.capacity() > kKeptScratchBytes) {
         kept.value.reset();
         kept.capacity = 0;
         std::vector<std::uint8_t>().swap(kept.flags);

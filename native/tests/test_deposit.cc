@@ -352,3 +352,53 @@ TEST(Deposit, FootLimitsAgreeWithTheAngleOfReposeRule)
         }
     }
 }
+
+TEST(Deposit, CentralSlopeIsTheDifferenceOfSamplesAVoxelEitherSide)
+{
+    // centralSlope() against what it stands for, T(x + e_a) - T(x - e_a) with T the trilinear
+    // interpolation, on a rough field (a smooth one plus noise) at points all round a cell, negative
+    // coordinates too; and exactly twice the gradient of a linear field.
+    struct Field
+    {
+        double (*phi)(const openvdb::Coord&);
+        float getValue(const openvdb::Coord& ijk) const { return float(phi(ijk)); }
+        void cell(const openvdb::Coord& ijk, float v[2][2][2]) const
+        {
+            for (int a = 0; a < 2; ++a)
+                for (int b = 0; b < 2; ++b)
+                    for (int c = 0; c < 2; ++c) v[a][b][c] = getValue(ijk.offsetBy(a, b, c));
+        }
+        double trilinear(const openvdb::Vec3d& x) const
+        {
+            const openvdb::Coord ijk = openvdb::Coord::floor(x);
+            const openvdb::Vec3d u = x - ijk.asVec3d();
+            double sum = 0.0;
+            for (int a = 0; a < 2; ++a)
+                for (int b = 0; b < 2; ++b)
+                    for (int c = 0; c < 2; ++c) {
+                        sum += (a ? u[0] : 1 - u[0]) * (b ? u[1] : 1 - u[1]) * (c ? u[2] : 1 - u[2]) *
+                               getValue(ijk.offsetBy(a, b, c));
+                    }
+            return sum;
+        }
+    };
+    const Field rough{[](const openvdb::Coord& c) {
+        const std::uint64_t h = (std::uint64_t(c[0] + 1000) * 73856093u) ^ (std::uint64_t(c[1] + 1000) * 19349663u) ^
+                                (std::uint64_t(c[2] + 1000) * 83492791u);
+        return 0.3 * c[0] - 0.7 * c[1] + 0.2 * c[2] + 0.05 * c[0] * c[2] + double(h % 1000) / 1000.0;
+    }};
+    const Field linear{[](const openvdb::Coord& c) { return 0.25 * c[0] - 0.5 * c[1] + 0.75 * c[2]; }};
+    for (int i = 0; i < 500; ++i) {
+        const openvdb::Vec3d x(-3.7 + 0.0173 * i, 2.1 - 0.0131 * i, -0.4 + 0.0097 * i);
+        const openvdb::Vec3d mine = centralSlope(rough, x);
+        for (int axis = 0; axis < 3; ++axis) {
+            openvdb::Vec3d lo = x, hi = x;
+            lo[axis] -= 1.0, hi[axis] += 1.0;
+            EXPECT_NEAR(mine[axis], rough.trilinear(hi) - rough.trilinear(lo), 1e-5) << "axis " << axis << " at " << x;
+        }
+        const openvdb::Vec3d slope = centralSlope(linear, x);
+        EXPECT_NEAR(slope[0], 0.5, 1e-6);
+        EXPECT_NEAR(slope[1], -1.0, 1e-6);
+        EXPECT_NEAR(slope[2], 1.5, 1e-6);
+    }
+}

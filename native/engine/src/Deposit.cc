@@ -83,56 +83,6 @@ inline double eikonalUpdate(double a[3], double dx)
     return (sum + std::sqrt(std::max(sum * sum - 3.0 * (squares - dx * dx), 0.0))) / 3.0;
 }
 
-/// The slope of @a values' trilinear interpolation at @a xyz (index space) read a voxel either side along
-/// each axis, T(xyz + e_a) - T(xyz - e_a): the trilinear interpolation at xyz of the grid's central
-/// differences, the same sum, from the 32 values round xyz's cell read once (the six samples it
-/// replaces read 48, with 42 interpolations; a draped layer's feet took a quarter of its time).
-template<typename ValuesT>
-openvdb::Vec3d centralSlope(const ValuesT& values, const openvdb::Vec3d& xyz)
-{
-    const openvdb::Coord ijk(int(std::floor(xyz[0])), int(std::floor(xyz[1])), int(std::floor(xyz[2])));
-    const openvdb::Vec3d uvw = xyz - ijk.asVec3d();
-    float cell[2][2][2];
-    values.cell(ijk, cell);
-    // past[axis][side][b][c]: the value a voxel past the cell along axis, on its low (side 0) or high
-    // (1) face, at the face's corner (b, c) in the other two axes' order.
-    float past[3][2][2][2];
-    for (int side = 0; side < 2; ++side) {
-        const int at = side ? 2 : -1;
-        for (int b = 0; b < 2; ++b) {
-            for (int c = 0; c < 2; ++c) {
-                past[0][side][b][c] = values.getValue(ijk.offsetBy(at, b, c));
-                past[1][side][b][c] = values.getValue(ijk.offsetBy(b, at, c));
-                past[2][side][b][c] = values.getValue(ijk.offsetBy(b, c, at));
-            }
-        }
-    }
-    // The central differences at the cell's corners, g[axis][x][y][z], and their interpolation.
-    float g[3][2][2][2];
-    for (int b = 0; b < 2; ++b) {
-        for (int c = 0; c < 2; ++c) {
-            g[0][0][b][c] = cell[1][b][c] - past[0][0][b][c];
-            g[0][1][b][c] = past[0][1][b][c] - cell[0][b][c];
-            g[1][b][0][c] = cell[b][1][c] - past[1][0][b][c];
-            g[1][b][1][c] = past[1][1][b][c] - cell[b][0][c];
-            g[2][b][c][0] = cell[b][c][1] - past[2][0][b][c];
-            g[2][b][c][1] = past[2][1][b][c] - cell[b][c][0];
-        }
-    }
-    openvdb::Vec3d slope(0.0);
-    for (int a = 0; a < 2; ++a) {
-        const double wa = a ? uvw[0] : 1.0 - uvw[0];
-        for (int b = 0; b < 2; ++b) {
-            const double wab = wa * (b ? uvw[1] : 1.0 - uvw[1]);
-            for (int c = 0; c < 2; ++c) {
-                const double w = wab * (c ? uvw[2] : 1.0 - uvw[2]);
-                for (int axis = 0; axis < 3; ++axis) slope[axis] += w * double(g[axis][a][b][c]);
-            }
-        }
-    }
-    return slope;
-}
-
 /// A box voxel's index and its value, smallest value first (ties by index, which orders as the
 /// coordinates do, so the order never depends on anything but the grid): the fast march's frontier.
 struct LaterEntry

@@ -328,8 +328,9 @@ BENCHMARK(BM_DrapedLayerFine)->ArgName("blocks")->Arg(0)->Arg(1)->Unit(benchmark
 
 /// One draped layer at the Figure 10 bunny's scale, where its deposits spend their time: r = 0.1 m at
 /// dx = 1.2/128 m (10.7 voxels), kHoldMaxDomain package radii wide, on a 0.3 m ball 40 degrees from its
-/// top, built, measured as drapeLayer() does (five radii, a height fit) and planned at full height.
-/// Every layer of a 12-frame run there ended at the widest radius, 94% of them at full height.
+/// top, built, measured at five radii and eight heights (the search drapeLayer() made before it took
+/// the widest first; kept so runs compare across builds) and planned at full height. Every layer of a
+/// 12-frame run there ended at the widest radius, 94% of them at full height.
 void BM_DrapedLayerFig10(benchmark::State& state)
 {
     constexpr double r = 0.1, ball = 0.3;

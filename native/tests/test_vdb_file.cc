@@ -4,6 +4,8 @@
 #include "snow/ScanConvert.h"
 #include "snow/VdbFile.h"
 
+#include "ImageStreamBuf.h"
+
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -30,6 +32,36 @@ TEST(VdbFile, RoundTripKeepsGridsAndMetadata)
     EXPECT_EQ(back.meta->metaValue<std::string>("snowbuild_version"), projectVersion());
     auto readGrid = openvdb::gridPtrCast<openvdb::FloatGrid>(back.grids[0]);
     EXPECT_EQ(readGrid->activeVoxelCount(), grid->activeVoxelCount());
+    std::filesystem::remove(path);
+}
+
+TEST(VdbFile, AFileReadsTheSameWholeInMemoryAsThroughAFileBuffer)
+{
+    initializeOpenVdb();
+    ScanOptions o;
+    o.voxelSize = 0.02;
+    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1}), test::box({0.3, 0.3, 1}, {0.7, 0.7, 1.5})}, o);
+    auto other = grid->deepCopy();
+    other->setName("other");
+    const auto path = (std::filesystem::temp_directory_path() / "snow_two_ways.vdb").string();
+    writeVdbAtomic(path, {grid, other}, openvdb::MetaMap());
+    VdbReadOptions streamed;
+    streamed.imageBytes = 0;
+    const auto inMemory = readVdb(path), fromFile = readVdb(path, streamed);
+    ASSERT_EQ(inMemory.grids.size(), 2u);
+    ASSERT_EQ(fromFile.grids.size(), 2u);
+    for (std::size_t g = 0; g < 2; ++g) {
+        const auto a = openvdb::gridPtrCast<openvdb::FloatGrid>(inMemory.grids[g]);
+        const auto b = openvdb::gridPtrCast<openvdb::FloatGrid>(fromFile.grids[g]);
+        ASSERT_EQ(a->activeVoxelCount(), grid->activeVoxelCount());
+        ASSERT_EQ(b->activeVoxelCount(), grid->activeVoxelCount());
+        auto accB = b->getConstAccessor(), accGrid = grid->getConstAccessor();
+        std::size_t differ = 0;
+        for (auto v = a->cbeginValueOn(); v; ++v) {
+            differ += *v != accB.getValue(v.getCoord()) || *v != accGrid.getValue(v.getCoord());
+        }
+        EXPECT_EQ(differ, 0u) << "grid " << g;
+    }
     std::filesystem::remove(path);
 }
 
@@ -84,11 +116,15 @@ TEST(VdbFile, ACutFileIsRefusedNamingItAtEveryCut)
     std::vector<std::size_t> cuts;
     for (std::size_t n = 0; n < bytes.size(); n += 97) cuts.push_back(n);
     cuts.push_back(bytes.size() - 1);
+    VdbReadOptions streamed;  // read through a file buffer, as files past VdbReadOptions::imageBytes are
+    streamed.imageBytes = 0;
     for (const std::size_t n : cuts) {
         writeBytes(cut, bytes.substr(0, n));
-        const std::string why = refusal<FileError>(cut);
-        ASSERT_NE(why.find("'" + cut + "' is truncated or not a Snow Buildup frame: " + std::to_string(n) +
-                           " bytes"), std::string::npos) << "cut at " << n << ": " << why;
+        for (const VdbReadOptions& options : {VdbReadOptions(), streamed}) {
+            const std::string why = refusal<FileError>(cut, options);
+            ASSERT_NE(why.find("'" + cut + "' is truncated or not a Snow Buildup frame: " + std::to_string(n) +
+                               " bytes"), std::string::npos) << "cut at " << n << ": " << why;
+        }
         EXPECT_THROW(readVdbMetadata(cut), FileError) << "cut at " << n;
     }
     EXPECT_GT(cuts.size(), 100u);
@@ -123,4 +159,26 @@ TEST(VdbFile, AFileThatIsNotAVdbSaysSo)
     EXPECT_NE(refusal<FileError>((std::filesystem::temp_directory_path()).string()).find("not a regular file"),
               std::string::npos);
     std::filesystem::remove(path);
+}
+
+TEST(VdbFile, AnImageStreamSeeksTellsAndEndsLikeAFile)
+{
+    std::vector<char> bytes{'a', 'b', 'c', 'd', 'e'};
+    _internal::ImageStreamBuf buf(bytes);
+    std::istream in(&buf);
+    char c = 0;
+    in.seekg(3);
+    ASSERT_TRUE(in.get(c));
+    EXPECT_EQ(c, 'd');
+    EXPECT_EQ(in.tellg(), std::streampos(4));
+    in.seekg(-4, std::ios_base::cur);
+    EXPECT_EQ(in.tellg(), std::streampos(0));
+    in.seekg(-1, std::ios_base::end);
+    ASSERT_TRUE(in.get(c));
+    EXPECT_EQ(c, 'e');
+    char rest[2];
+    EXPECT_FALSE(in.read(rest, 2));  // past the end: fails, as a file does
+    in.clear();
+    in.seekg(6);  // past the end: refused
+    EXPECT_TRUE(in.fail());
 }

@@ -2,6 +2,8 @@
 
 #include "snow/Error.h"
 
+#include "ImageStreamBuf.h"
+
 #include <openvdb/io/Archive.h>
 #include <openvdb/io/GridDescriptor.h>
 
@@ -14,7 +16,9 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <memory>
 #include <mutex>
+#include <vector>
 #include <fcntl.h>
 #include <sstream>
 #include <sys/stat.h>
@@ -200,21 +204,35 @@ double claimedMemory(const openvdb::MetaMap& meta, const openvdb::io::GridDescri
 class BoundedVdbReader : public openvdb::io::Archive
 {
 public:
-    /// Open @a path and read its header, file metadata and grid descriptors. Throws ShortFile, Unreadable,
-    /// FileError (cannot open) or what OpenVDB throws for a malformed part.
-    explicit BoundedVdbReader(const std::string& path) : mPath(path)
+    /// Open @a path (read whole into memory first up to @a imageBytes, VdbReadOptions::imageBytes) and
+    /// read its header, file metadata and grid descriptors. Throws ShortFile, Unreadable, FileError
+    /// (cannot open) or what OpenVDB throws for a malformed part.
+    BoundedVdbReader(const std::string& path, std::size_t imageBytes) : mPath(path)
     {
         std::error_code ec;
         if (!std::filesystem::is_regular_file(path, ec)) {
             throw FileError("cannot read '" + path + "': " +
                             (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
         }
-        mStream.open(path, std::ios_base::in | std::ios_base::binary);
-        if (!mStream) throw FileError("cannot read '" + path + "': " + std::strerror(errno));
+        if (!mFile.open(path, std::ios_base::in | std::ios_base::binary)) {
+            throw FileError("cannot read '" + path + "': " + std::strerror(errno));
+        }
+        const std::streamoff end = mFile.pubseekoff(0, std::ios_base::end, std::ios_base::in);
+        if (end < 0 || mFile.pubseekpos(0, std::ios_base::in) != 0) {
+            throw FileError("cannot read '" + path + "': it cannot be sought in");
+        }
+        mSize = std::uint64_t(end);
+        if (mSize <= imageBytes) {  // read whole, once; what a shrinking file lacks reads as its end
+            mImage.resize(std::size_t(mSize));
+            mImage.resize(std::size_t(std::max<std::streamsize>(0, mFile.sgetn(mImage.data(), std::streamsize(mSize)))));
+            mFile.close();
+            mSize = mImage.size();
+            mImageBuf = std::make_unique<ImageStreamBuf>(mImage);
+            mStream.rdbuf(mImageBuf.get());
+        } else {
+            mStream.rdbuf(&mFile);
+        }
         mStream.exceptions(std::ios_base::failbit | std::ios_base::badbit);
-        mStream.seekg(0, std::ios_base::end);
-        mSize = std::uint64_t(mStream.tellg());
-        mStream.seekg(0);
         readFileHeader();
         readDescriptors();
     }
@@ -313,7 +331,10 @@ private:
     }
 
     std::string mPath;
-    std::ifstream mStream;
+    std::filebuf mFile;
+    std::vector<char> mImage;  ///< the whole file, when it is read so
+    std::unique_ptr<ImageStreamBuf> mImageBuf;
+    std::istream mStream{nullptr};  ///< reads mImage, else mFile (declared after both: it goes first)
     std::uint64_t mSize = 0;
     openvdb::io::StreamMetadata::Ptr mStreamMeta;
     openvdb::MetaMap::Ptr mMeta;
@@ -323,12 +344,12 @@ private:
 // Run @a read on a BoundedVdbReader of @a path, translating what a damaged or foreign file throws into a
 // FileError naming the file and what to do (a budget refusal stays a ResourceLimit).
 template<typename Read>
-auto readBounded(const std::string& path, Read&& read)
+auto readBounded(const std::string& path, std::size_t imageBytes, Read&& read)
 {
     std::uint64_t size = 0;
     const std::string prefix = "'" + path + "' is truncated or not a Snow Buildup frame: ";
     try {
-        BoundedVdbReader reader(path);
+        BoundedVdbReader reader(path, imageBytes);
         size = reader.size();
         return read(reader);
     } catch (const ShortFile& s) {
@@ -363,7 +384,7 @@ void verifyWritten(const std::string& path, std::size_t size, std::size_t gridCo
         throw FileError("'" + path + "' did not reach the disk whole (" + std::to_string(st.st_size) + " of " +
                         std::to_string(size) + " bytes); free disk space and try again");
     }
-    const std::size_t read = readBounded(path, [](BoundedVdbReader& reader) {
+    const std::size_t read = readBounded(path, VdbReadOptions().imageBytes, [](BoundedVdbReader& reader) {
         return reader.readGrids(std::numeric_limits<std::size_t>::max()).size();
     });
     if (read != gridCount) {
@@ -427,7 +448,7 @@ void writeVdbAtomic(const std::string& path, const openvdb::GridPtrVec& grids, c
 VdbContents readVdb(const std::string& path, const VdbReadOptions& options)
 {
     initializeOpenVdb();
-    return _internal::readBounded(path, [&](_internal::BoundedVdbReader& reader) {
+    return _internal::readBounded(path, options.imageBytes, [&](_internal::BoundedVdbReader& reader) {
         VdbContents contents;
         contents.grids = reader.readGrids(options.memoryBudgetBytes);
         contents.meta = reader.metadata();
@@ -438,7 +459,8 @@ VdbContents readVdb(const std::string& path, const VdbReadOptions& options)
 openvdb::MetaMap::Ptr readVdbMetadata(const std::string& path)
 {
     initializeOpenVdb();
-    return _internal::readBounded(path, [](_internal::BoundedVdbReader& reader) { return reader.metadata(); });
+    // The metadata lie at the file's start: through a file buffer, never the whole file.
+    return _internal::readBounded(path, 0, [](_internal::BoundedVdbReader& reader) { return reader.metadata(); });
 }
 
 } // namespace snow

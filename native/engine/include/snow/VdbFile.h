@@ -37,6 +37,11 @@ struct VdbReadOptions
     /// Refuse files whose grids claim more memory than this in all (OpenVDB's file_mem_bytes statistics),
     /// the same budget as ScanOptions::memoryBudgetBytes.
     std::size_t memoryBudgetBytes = std::size_t(8) << 30;
+    /// Files up to this size are read whole into memory first, then parsed there: OpenVDB seeks and tells
+    /// between nearly every read, two system calls each on a file (a 7.6 MB frame: 7,600 reads and 15,000
+    /// seeks, 0.05 s; from memory 0.016 s). Larger files, whose copy would add to the peak memory, are
+    /// read through a file buffer.
+    std::size_t imageBytes = std::size_t(64) << 20;
 };
 
 /// Read all grids and the file metadata of @a path, in memory and time bounded by the file's size and

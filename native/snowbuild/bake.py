@@ -37,13 +37,13 @@ import json
 import math
 import os
 import re
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
 
 from . import _core
 from . import cache_files
+from .background import InThread, run_beside
 from .cache_files import CacheBusy
 from .estimate import BakeEstimate, estimate_bake
 from .scene import MAX_FRAMES, Scene, buildup_settings, geometry_differences, validate_settings
@@ -64,6 +64,9 @@ __all__ = [
 ]
 
 SCAN_POLL = 0.02  # seconds between two looks at the interrupter while the scan conversion runs
+# A frame's files are written while the next frame runs up to this many active voxels in its grids (about
+# 150 MB read back at most; the 512^3 bunny's hold 50 million): see Bake._run_frame_writing.
+OVERLAP_MAX_VOXELS = 12_000_000
 FORMAT = "snowbuild-frame"
 FORMAT_VERSION = 2  # 2: "files" binds each frame's VDBs (size, sha256)
 _OWN_FILE = re.compile(r"^snow_(\d{4,})\.(vdb|json|wind\.vdb)(\.tmp\d+)?$")
@@ -140,27 +143,8 @@ def parse_frames(text: str, option: str = "--frames") -> tuple[int, int]:
     return first, last
 
 
-class _InThread:
-    """work() run in a thread of its own, its value or its exception handed over by result() once done is
-    set: the bake's thread watches the interrupter meanwhile (the scan conversion)."""
-
-    def __init__(self, name: str, work: Callable[[], Any]):
-        self.done = threading.Event()
-        self._outcome: dict[str, Any] = {}
-
-        def run() -> None:
-            try:
-                self._outcome["value"] = work()
-            except BaseException as error:  # noqa: BLE001  (handed to the bake's thread)
-                self._outcome["error"] = error
-            finally:
-                self.done.set()
-        threading.Thread(target=run, name=name).start()
-
-    def result(self) -> Any:
-        if "error" in self._outcome:
-            raise self._outcome["error"]
-        return self._outcome["value"]
+def _active_voxels(snap: "_Snapshot") -> int:
+    return sum(g.active_voxel_count for g in (snap.surface, snap.solid, snap.snow, *snap.wind))
 
 
 class _Snapshot(NamedTuple):
@@ -507,7 +491,7 @@ class Bake:
         args = (self.meshes, self.settings["voxel_size"], self.half_width)
         if self.interrupter is None:
             return _core.scan_convert(*args), self._no_stick()
-        scan = _InThread("snowbuild-scan",
+        scan = InThread("snowbuild-scan",
                          lambda: (_core.scan_convert(*args, interrupter=self.interrupter), self._no_stick()))
         try:
             while not scan.done.wait(SCAN_POLL):
@@ -593,6 +577,27 @@ class Bake:
         else:
             self._emit("frame", snap.frame, last, snap.timings["frame_seconds"], snap.stats)
 
+    def _run_frame_writing(self, sim: Any, previous: Optional["_Snapshot"], last: int,
+                           result: "BakeResult") -> tuple[dict, float]:
+        """Run the simulation's next frame and return (its statistics, its seconds); meanwhile write and
+        report the frame before it, if any (its grids are the engine's own, which the next frame never
+        changes). Its files then cost the bake no time of its own where the frame leaves a core free (the
+        engine's serial parts), and it is reported as soon as they are whole, as before. Not beside a
+        frame whose grids hold more than OVERLAP_MAX_VOXELS: writing reads them back whole, and that copy
+        would add to the next frame's peak memory."""
+        def frame() -> tuple[dict, float]:
+            t0 = time.perf_counter()
+            stats = sim.run_frame(self.interrupter)
+            return stats, time.perf_counter() - t0
+
+        if previous is None:
+            return frame()
+        if _active_voxels(previous) > OVERLAP_MAX_VOXELS:
+            self._report_written(previous, last, result)
+            return frame()
+        return run_beside(frame, lambda: self._report_written(previous, last, result), self.interrupter,
+                          "snowbuild-frame")
+
     def run(self, first: int = 1, last: Optional[int] = None) -> BakeResult:
         """Make frames first..last exist in the directory (last defaults to settings['frames']).
 
@@ -630,6 +635,7 @@ class Bake:
             _core.set_thread_count(self.threads)
         settings = buildup_settings(self.settings)
         frame = k + 1
+        to_write = None  # the last frame run, not yet written (written while the next one runs)
         try:
             if k >= 0:
                 grids, _meta = _core.read_vdb(frame_path(self.directory, k, "vdb"))
@@ -664,13 +670,13 @@ class Bake:
                 solid.name = "solid"
                 sim = _core.Simulation(solid, settings, no_stick=no_stick)
                 scan_s = time.perf_counter() - t0
-                self._report_written(self._snapshot(sim, 0, {}, {"scan_seconds": scan_s}), last, result)
+                to_write = self._snapshot(sim, 0, {}, {"scan_seconds": scan_s})
                 frame = 1
             for frame in range(frame, last + 1):
-                t0 = time.perf_counter()
-                stats = sim.run_frame(self.interrupter)
-                run_s = time.perf_counter() - t0
-                self._report_written(self._snapshot(sim, frame, stats, {"frame_seconds": run_s}), last, result)
+                stats, run_s = self._run_frame_writing(sim, to_write, last, result)
+                to_write = self._snapshot(sim, frame, stats, {"frame_seconds": run_s})
+            if to_write is not None:
+                self._report_written(to_write, last, result)
         except _core.Cancelled:
             result.canceled, result.canceled_at = True, frame
             result.message = f"canceled at frame {frame}"

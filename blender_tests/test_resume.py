@@ -68,7 +68,9 @@ def test_stop_keeps_the_frames_written():
     info = baking.cache_info(bpy.context.scene)
     print(f"     stopped: frames 0-{k} on disk, {sorted(os.listdir(STOPPED))[-1]} last; panel: resumable "
           f"{info.resumable}")
-    check(k == STOP_AFTER and info.resumable, f"cached {k}, {info}")
+    # Frame STOP_AFTER + 1 runs while frame STOP_AFTER is written and reported: when it ends before the
+    # cancel reaches it (this scene's frames take milliseconds), it is kept too, never lost.
+    check(k in (STOP_AFTER, STOP_AFTER + 1) and info.resumable, f"cached {k}, {info}")
     check(not any(".tmp" in name for name in os.listdir(STOPPED)), "temporary files left")
     check(baking.props(bpy.context.scene).mesh_object is not None, "the frames baked are not shown")
 

@@ -263,6 +263,20 @@ public:
         return grids;
     }
 
+    /// Read every grid, each dropped before the next is read (a write's read-back): one grid in memory
+    /// at a time, not the whole file's. Returns how many were read.
+    std::size_t readEachGrid()
+    {
+        std::size_t read = 0;
+        for (Entry& e : mEntries) {
+            e.descriptor.seekToGrid(mStream);
+            Archive::readGrid(e.grid, e.descriptor, mStream);
+            e.grid.reset();
+            ++read;
+        }
+        return read;
+    }
+
 private:
     struct Entry
     {
@@ -384,9 +398,8 @@ void verifyWritten(const std::string& path, std::size_t size, std::size_t gridCo
         throw FileError("'" + path + "' did not reach the disk whole (" + std::to_string(st.st_size) + " of " +
                         std::to_string(size) + " bytes); free disk space and try again");
     }
-    const std::size_t read = readBounded(path, VdbReadOptions().imageBytes, [](BoundedVdbReader& reader) {
-        return reader.readGrids(std::numeric_limits<std::size_t>::max()).size();
-    });
+    const std::size_t read = readBounded(path, VdbReadOptions().imageBytes,
+                                         [](BoundedVdbReader& reader) { return reader.readEachGrid(); });
     if (read != gridCount) {
         throw FileError("'" + path + "' does not read back with its " + std::to_string(gridCount) + " grids");
     }

@@ -75,6 +75,27 @@ TEST(Deposit, RaisesTheShapeAndAddsItsVolume)
     EXPECT_GT(changed.tree().activeVoxelCount(), 0u);
 }
 
+TEST(Deposit, ADryRunMeasuresWhatThePlanAddsToTheLastBits)
+{
+    // DepositDomain::Hold plans a stall's shape only when no draped layer replaces it, comparing the dry
+    // run's volume instead: the same sum over the same voxels in the same order, scaled by dx^3 in
+    // another order ((s dx) dx dx against s dx^3), so the two agree to a rounding.
+    auto surface = ground();
+    openvdb::MaskGrid changed(false);
+    applyDeposit(*surface, changed, mound(0.12, 0.06));  // a bump, so shapes lie partly inside snow
+    int compared = 0;
+    for (int i = 0; i < 40; ++i) {
+        DepositShape shape = mound(0.04 + 0.004 * i, 0.01 + 0.002 * (i % 7));
+        shape.centre = openvdb::Vec3d(0.013 * (i % 9) - 0.05, 0.011 * (i % 5) - 0.02, 0.002 * (i % 11));
+        shape.normal = openvdb::Vec3d(0.05 * (i % 3), -0.04 * (i % 4), 1.0).unit();
+        shape.floor = kVoxel * (1 + i % 3);
+        const double measured = measureDeposit(*surface, shape), planned = planDeposit(*surface, shape).added;
+        EXPECT_LE(std::abs(measured - planned), 4e-16 * planned) << "shape " << i;
+        compared += measured > 0.0;
+    }
+    EXPECT_GT(compared, 30);
+}
+
 TEST(Deposit, MaskedReinitializationRestoresDistanceOnlyWhereChanged)
 {
     auto surface = ground();

@@ -100,11 +100,19 @@ double largestBelow(F&& f, double lo, double flo, double hi, double fhi, double 
     return lo;
 }
 
+/// A deposit's shape and, when it was measured already (a dry run), the volume it adds: the same sum, bit
+/// for bit, as its plan's (measureDeposit).
+struct HeldShape
+{
+    DepositShape shape;
+    double volume = -1.0;  ///< < 0: not measured
+};
+
 /// DepositDomain::Hold: the deposit at @a site that holds the package, measured on phi_D (dry runs): the
 /// tracer's domain, else the first wider one (up to kHoldMaxDomain, its rim still inside phi_D) whose
 /// stable shape holds more than the package, with its height fitted to hold exactly the package (a low
 /// mound reads as a layer). What the widest stable shape cannot hold is the remainder.
-DepositShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site)
+HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site)
 {
     const double target = p.volume, tolerance = run.minVolume, dx = run.context.voxelSize;
     const DepositSite first = site;
@@ -121,8 +129,8 @@ DepositShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& s
     // then its height is fitted. A domain the tracer had to shrink is not widened.
     auto fitHeight = [&](const DepositSite& s, double full) {
         const double hs = stableHeight(s.radius);
-        return shapeFor(s, largestBelow([&](double x) { return measureDeposit(run.surface, shapeFor(s, x)); },
-                                        0.0, 0.0, hs, full, target, tolerance));
+        return HeldShape{shapeFor(s, largestBelow([&](double x) { return measureDeposit(run.surface, shapeFor(s, x)); },
+                                                  0.0, 0.0, hs, full, target, tolerance))};
     };
     if (full0 > target) return fitHeight(first, full0);  // the tracer's domain holds it
     const double widest = kHoldMaxDomain * p.radius();
@@ -143,7 +151,7 @@ DepositShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& s
         if (full > most) fits = s, most = full;
     }
     site = fits;  // the widest stable shape holds less than the package: the rest goes on
-    return shapeFor(fits, stableHeight(fits.radius));
+    return HeldShape{shapeFor(fits, stableHeight(fits.radius)), most};
 }
 
 /// How steeply (degrees, negative downhill) the way inwards from an edge, -@a edge, climbs on the object
@@ -204,16 +212,16 @@ openvdb::Vec3d holdHeading(const DepositRun& run, const DepositSite& site, bool 
 }
 
 /// DepositDomain::Hold where the stable shape over the tangent plane holds (almost) none of package @a p
-/// (isStall): the layer draped over phi_D at the site instead (DrapedLayer), kHoldDomain to
-/// kHoldMaxDomain package radii wide, its height fitted to hold the package. Replaces @a plan, and the
-/// site's centre and radius, where it holds more.
-void drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, DepositPlan& plan)
+/// (isStall: @a held): the layer draped over phi_D at the site instead (DrapedLayer), kHoldDomain to
+/// kHoldMaxDomain package radii wide, its height fitted to hold the package. Where it holds more than
+/// @a held, returns true with its plan in @a plan and the site's centre and radius moved to it.
+bool drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, double held, DepositPlan& plan)
 {
     const double target = p.volume, alpha = run.settings.alpha, widest = kHoldMaxDomain * p.radius();
     const DrapedLayer layer(run.surface, *run.context.solid, site.surfacePoint, widest, run.context.angleOfRepose,
                             kHoldDrapeVoxels * run.context.voxelSize);
     const double top = layer.maxHeight();
-    if (top <= 0.0) return;
+    if (top <= 0.0) return false;
     std::vector<double> radii;  // narrowest first
     for (double r = kHoldDomain * p.radius();; r = std::min(r * 1.25, widest)) {
         radii.push_back(r);
@@ -227,12 +235,12 @@ void drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, Depo
     const double widestFull = layer.measure(radii.back(), alpha, top);
     double radius = 0.0, height = 0.0;
     if (widestFull <= target) {
-        if (!(widestFull > plan.added)) return;
+        if (!(widestFull > held)) return false;
         std::size_t k = radii.size() - 1;
         while (k > 0 && !(layer.measure(radii[k - 1], alpha, top) < widestFull)) --k;
         radius = radii[k], height = top;
     } else {
-        double most = plan.added;
+        double most = held;
         for (const double r : radii) {
             const double full = r == radii.back() ? widestFull : layer.measure(r, alpha, top);
             if (full > target) {
@@ -244,11 +252,12 @@ void drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, Depo
             if (full > most) most = full, radius = r, height = top;
         }
     }
-    if (radius <= 0.0) return;
+    if (radius <= 0.0) return false;
     plan = layer.plan(radius, alpha, height);
     plan.layer = true;
     site.centre = site.surfacePoint;
     site.radius = radius;
+    return true;
 }
 
 } // namespace
@@ -265,9 +274,15 @@ double widestDomain(DepositDomain rule)
 DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& site)
 {
     if (run.settings.depositDomain == DepositDomain::Hold) {
-        const DepositShape shape = holdDeposit(run, p, site);
-        DepositPlan plan = planDeposit(run.surface, shape);
-        if (isStall(plan.added, p)) drapeLayer(run, p, site, plan);
+        // A stall's own plan is made only when no layer replaces it: its volume was measured already (by
+        // the dry run, which agrees with the plan's to a rounding: a decision could differ only at a
+        // tie), and on the Figure 10 bunny, where every deposit stalls, the plans thrown away cost 3%.
+        const HeldShape held = holdDeposit(run, p, site);
+        DepositPlan plan;
+        if (held.volume < 0.0) plan = planDeposit(run.surface, held.shape);
+        const double added = held.volume < 0.0 ? plan.added : held.volume;
+        const bool draped = isStall(added, p) && drapeLayer(run, p, site, added, plan);
+        if (!draped && held.volume >= 0.0) plan = planDeposit(run.surface, held.shape);
         SurfaceProbe probe(run.surface, run.context.coarse);
         Random random(mixSeed(p.id, 0xD20Bull));
         const bool inwards = p.stalls + (isStall(plan.added, p) ? 1 : 0) <= kHoldInwardStalls;

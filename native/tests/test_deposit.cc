@@ -5,6 +5,7 @@
 #include "Deposit.h"
 #include "FaceDilation.h"
 #include "FootLimits.h"
+#include "TreeOrder.h"
 
 #include "snow/Error.h"
 #include "snow/Measure.h"
@@ -422,4 +423,29 @@ TEST(Deposit, CentralSlopeIsTheDifferenceOfSamplesAVoxelEitherSide)
         EXPECT_NEAR(slope[1], -1.0, 1e-6);
         EXPECT_NEAR(slope[2], 1.5, 1e-6);
     }
+}
+
+TEST(Deposit, TreeOrderPacksKeysInTheOrderOfTheTreesTuples)
+{
+    // Coordinates about the origin (negative ones and root tiles either side) and, for the tuples'
+    // own path, spread over more root tiles than 64-bit keys can hold.
+    for (const int spread : {300, 9000, 1 << 28}) {
+        std::vector<openvdb::Coord> coords;
+        std::uint64_t s = 12345 + std::uint64_t(spread);
+        auto next = [&] { s = s * 6364136223846793005ull + 1442695040888963407ull; return int((s >> 33) % std::uint64_t(spread)) - spread / 2; };
+        for (int i = 0; i < 5000; ++i) coords.emplace_back(next(), next(), next());
+        coords.push_back(coords[17]);  // a tie: by index, as the tuples' pairs are
+        const std::vector<std::size_t> order = treeOrder(coords, [](const openvdb::Coord& c) { return c; });
+        std::vector<std::pair<decltype(treeOrderKey(openvdb::Coord())), std::size_t>> expected;
+        for (std::size_t i = 0; i < coords.size(); ++i) expected.emplace_back(treeOrderKey(coords[i]), i);
+        std::sort(expected.begin(), expected.end());
+        ASSERT_EQ(order.size(), expected.size());
+        std::size_t differ = 0;
+        for (std::size_t i = 0; i < order.size(); ++i) differ += order[i] != expected[i].second;
+        EXPECT_EQ(differ, 0u) << "spread " << spread;
+    }
+    // The tuples are the tree's order: a leaf's voxels z fastest, then the next leaf along z.
+    EXPECT_LT(treeOrderKey(openvdb::Coord(0, 0, 7)), treeOrderKey(openvdb::Coord(0, 1, 0)));
+    EXPECT_LT(treeOrderKey(openvdb::Coord(7, 7, 7)), treeOrderKey(openvdb::Coord(0, 0, 8)));
+    EXPECT_LT(treeOrderKey(openvdb::Coord(-1, 0, 0)), treeOrderKey(openvdb::Coord(0, 0, 0)));
 }

@@ -4,6 +4,7 @@
 #include "FootLimits.h"
 #include "RadixQueue.h"
 #include "TaperCells.h"
+#include "TreeOrder.h"
 
 #include <openvdb/tools/Interpolation.h>
 
@@ -14,7 +15,6 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <tuple>
 #include <queue>
 #include <cmath>
 #include <cstdlib>
@@ -318,17 +318,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     std::vector<Under> under;
     for (const auto& some : found) under.insert(under.end(), some.begin(), some.end());
     found.clear();
-    auto treeOrder = [](const openvdb::Coord& c) {  // root (4096), internal (128, 8) and leaf offsets
-        auto part = [&](int shift, int bits) {
-            const int m = (1 << bits) - 1;
-            return (((c[0] >> shift) & m) << (2 * bits)) | (((c[1] >> shift) & m) << bits) | ((c[2] >> shift) & m);
-        };
-        return std::make_tuple(c[0] >> 12, c[1] >> 12, c[2] >> 12, part(7, 5), part(3, 4), part(0, 3));
-    };
-    std::vector<std::pair<decltype(treeOrder(openvdb::Coord())), std::size_t>> order;
-    order.reserve(under.size());
-    for (std::size_t i = 0; i < under.size(); ++i) order.emplace_back(treeOrder(under[i].ijk), i);
-    std::sort(order.begin(), order.end());
+    const std::vector<std::size_t> order = treeOrder(under, [](const Under& u) { return u.ijk; });
     // The free voxels first, in the flood's order, then the objects' under them in the tree's: sized
     // once (grown by doubling, the two lists took up to twice their size at a layer's peak).
     std::size_t stable = 0;
@@ -343,7 +333,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     }
     std::vector<Foot>().swap(feet);
     std::vector<float>().swap(nearOld);
-    for (const auto& [key, i] : order) {
+    for (const std::size_t i : order) {
         const Under& u = under[i];
         mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});
     }

@@ -140,7 +140,9 @@ TEST(Deposit, MaskedReinitializationReachesOnlyNearTheZeroCrossing)
     openvdb::MaskGrid changedWhole(false);
     changedWhole.tree().topologyUnion(changed.tree());
     const std::size_t nearVoxels = MaskedReinitializer(*near)(*near, changed);
-    const std::size_t wholeVoxels = MaskedReinitializer(*whole, {3, ReinitStepping::Euler, 1e30})(*whole, changedWhole);
+    ReinitOptions everywhere = kDepositReinit;
+    everywhere.reachVoxels = 1e30;
+    const std::size_t wholeVoxels = MaskedReinitializer(*whole, everywhere)(*whole, changedWhole);
     EXPECT_LT(nearVoxels, wholeVoxels * 3 / 4);
     const float reach = float(kReinitReachVoxels * kVoxel);
     double worst = 0.0;

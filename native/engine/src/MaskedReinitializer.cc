@@ -113,6 +113,8 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     tracker.setTemporalScheme(mOptions.stepping == ReinitStepping::RungeKutta2 ? openvdb::math::TVD_RK2
                                                                               : openvdb::math::TVD_RK1);
     tracker.setNormCount(mOptions.steps);
+    tracker.setSpatialScheme(mOptions.scheme == ReinitScheme::FirstOrder ? openvdb::math::FIRST_BIAS
+                                                                        : openvdb::math::HJWENO5_BIAS);
     tracker.normalize(&changed.tree());
     throwIfCanceled(interrupter);
 

@@ -22,20 +22,35 @@ enum class ReinitStepping
     RungeKutta2,  ///< TVD_RK2: steps of 0.9 voxels, two gradient evaluations each
 };
 
-/// What one re-initialization does: how many steps, of which kind, on the changed voxels within how many
-/// voxels of the zero crossing (infinity: every changed voxel).
+/// How a re-initialization takes |grad phi|: OpenVDB's biased gradient schemes.
+enum class ReinitScheme
+{
+    FirstOrder,  ///< FIRST_BIAS: Godunov's upwind differences, 7 values a voxel
+    WENO5,       ///< HJWENO5_BIAS: fifth-order WENO, 19 values a voxel (LevelSetTracker's default)
+};
+
+/// What one re-initialization does: how many steps, of which kind and with which gradient, on the
+/// changed voxels within how many voxels of the zero crossing (infinity: every changed voxel).
 struct ReinitOptions
 {
     int steps = 3;
     ReinitStepping stepping = ReinitStepping::Euler;
     double reachVoxels = kReinitReachVoxels;
+    ReinitScheme scheme = ReinitScheme::WENO5;
 };
 
 /// What F_s deposits changed: 3 Euler steps (0.9 voxels of pseudo-time) within the stencil's width. Not
 /// one RK2 step, which reaches the same pseudo-time for 2 evaluations instead of 3: with it, the seams
 /// between deposits left pits a voxel wide down to the ground, where packages slid back and forth until
 /// out of steps (2 packages over 8 seeds of the block-canopy scene in test_roles, none with Euler steps).
-constexpr ReinitOptions kDepositReinit{3, ReinitStepping::Euler, kReinitReachVoxels};
+/// First-order upwind gradients, not WENO5: a deposit's raise is the union of two distance fields, a
+/// distance already but for a seam, which the first-order scheme mends as well: the fidelity table moved
+/// by at most 1.3 points of kept snow (the steep plate twice as long: 99.2 -> 97.9%; shelter, flat
+/// ground and caps within 0.2 points or a degree), while the small packages' re-initialization on a
+/// slab on legs took 0.65x the time (0.71 -> 0.47 s of 1.41 s, 5 frames). Draped layers, which lower
+/// phi_D up to 4 voxels at once, keep WENO5: with first-order steps for them too, the scour at the foot
+/// of a post in wind (test_wind) filled in.
+constexpr ReinitOptions kDepositReinit{3, ReinitStepping::Euler, kReinitReachVoxels, ReinitScheme::FirstOrder};
 
 /// What draped layers changed: as far from the crossing as a layer's highest lowering plus the WENO
 /// stencil (a layer lowers phi_D by up to kHoldDrapeVoxels at once, and where it ends sideways, at a rim

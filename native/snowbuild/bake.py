@@ -64,8 +64,9 @@ __all__ = [
 ]
 
 SCAN_POLL = 0.02  # seconds between two looks at the interrupter while the scan conversion runs
-# A frame's files are written while the next frame runs up to this many active voxels in its grids (about
-# 150 MB read back at most; the 512^3 bunny's hold 50 million): see Bake._run_frame_writing.
+# A frame's files are written while the next frame runs up to this many active voxels in its grids (one
+# grid read back at a time, about 50 MB at most; the 512^3 bunny's solid alone holds 16 million): see
+# Bake._run_frame_writing.
 OVERLAP_MAX_VOXELS = 12_000_000
 FORMAT = "snowbuild-frame"
 FORMAT_VERSION = 2  # 2: "files" binds each frame's VDBs (size, sha256)
@@ -583,8 +584,8 @@ class Bake:
         report the frame before it, if any (its grids are the engine's own, which the next frame never
         changes). Its files then cost the bake no time of its own where the frame leaves a core free (the
         engine's serial parts), and it is reported as soon as they are whole, as before. Not beside a
-        frame whose grids hold more than OVERLAP_MAX_VOXELS: writing reads them back whole, and that copy
-        would add to the next frame's peak memory."""
+        frame whose grids hold more than OVERLAP_MAX_VOXELS: the file's bytes and its read-back would add
+        to the next frame's peak memory."""
         def frame() -> tuple[dict, float]:
             t0 = time.perf_counter()
             stats = sim.run_frame(self.interrupter)

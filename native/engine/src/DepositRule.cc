@@ -100,8 +100,8 @@ double largestBelow(F&& f, double lo, double flo, double hi, double fhi, double 
     return lo;
 }
 
-/// A deposit's shape and, when it was measured already (a dry run), the volume it adds: the same sum, bit
-/// for bit, as its plan's (measureDeposit).
+/// A deposit's shape and, when it was measured already (a dry run, measureDeposit), the volume it adds:
+/// its plan's, to a rounding (the two scale the same sum by dx^3 in another order).
 struct HeldShape
 {
     DepositShape shape;
@@ -276,7 +276,7 @@ DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& si
     if (run.settings.depositDomain == DepositDomain::Hold) {
         // A stall's own plan is made only when no layer replaces it: its volume was measured already (by
         // the dry run, which agrees with the plan's to a rounding: a decision could differ only at a
-        // tie), and on the Figure 10 bunny, where every deposit stalls, the plans thrown away cost 3%.
+        // tie). On the Figure 10 bunny, where every deposit stalls, such a plan cost 0.6 ms, thrown away.
         const HeldShape held = holdDeposit(run, p, site);
         DepositPlan plan;
         if (held.volume < 0.0) plan = planDeposit(run.surface, held.shape);

@@ -183,7 +183,9 @@ def test_no_z_fighting_with_the_objects():
     print("     snow-mesh vertices within 0.05 voxel of an object: " + ", ".join(
         f"{o.lower()} gap {g:g}: {100 * f:.1f} %" for (o, g), f in fractions.items()))
     for output in ("SNOW", "SURFACE"):
-        check(fractions[output, 0.0] > 0.1, f"{output}: the test scene has no coincident faces to fix")
+        # The scene must have coincident faces to fix: more than the gap may leave (9% of the surface
+        # mesh's vertices since the deposits' first-order re-initialization, 25% of the snow mesh's).
+        check(fractions[output, 0.0] > 0.05, f"{output}: the test scene has no coincident faces to fix")
         check(fractions[output, 0.25] < 0.05, f"{output}: {fractions[output, 0.25]:.3f} still on the objects")
     check(abs(p.mesh_object.modifiers[scene_import.GAP_MODIFIER].strength - 0.25 * DX) < 1e-7,
           "gap strength")

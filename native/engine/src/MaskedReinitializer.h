@@ -47,7 +47,7 @@ struct ReinitOptions
 /// distance already but for a seam, which the first-order scheme mends as well: the fidelity table moved
 /// by at most 1.3 points of kept snow (the steep plate twice as long: 99.2 -> 97.9%; shelter, flat
 /// ground and caps within 0.2 points or a degree), while the small packages' re-initialization on a
-/// slab on legs took 0.65x the time (0.71 -> 0.47 s of 1.41 s, 5 frames). Draped layers, which lower
+/// slab on legs took 0.6-0.7x the time (0.59-0.62 -> 0.34-0.44 s, 5 frames). Draped layers, which lower
 /// phi_D up to 4 voxels at once, keep WENO5: with first-order steps for them too, the scour at the foot
 /// of a post in wind (test_wind) filled in.
 constexpr ReinitOptions kDepositReinit{3, ReinitStepping::Euler, kReinitReachVoxels, ReinitScheme::FirstOrder};

@@ -43,7 +43,11 @@ std::vector<std::size_t> treeOrder(const std::vector<T>& items, CoordOf&& coordO
     for (int a = 0; a < 3; ++a) {
         while ((std::uint64_t(std::int64_t(hi[a]) - lo[a]) >> bits) != 0) ++bits;
     }
-    order.reserve(items.size());
+    auto takeSorted = [&](auto& keys) {  // keys: (key, index) pairs, into order
+        std::sort(keys.begin(), keys.end());
+        order.reserve(keys.size());
+        for (const auto& key : keys) order.push_back(key.second);
+    };
     if (3 * bits + 36 <= 64) {
         std::vector<std::pair<std::uint64_t, std::size_t>> keys;
         keys.reserve(items.size());
@@ -55,15 +59,13 @@ std::vector<std::size_t> treeOrder(const std::vector<T>& items, CoordOf&& coordO
             keys.emplace_back((root << 36) | (std::uint64_t(p7) << 21) | (std::uint64_t(p3) << 9) | std::uint64_t(p0),
                               i);
         }
-        std::sort(keys.begin(), keys.end());
-        for (const auto& key : keys) order.push_back(key.second);
+        takeSorted(keys);
         return order;
     }
     std::vector<std::pair<decltype(treeOrderKey(openvdb::Coord())), std::size_t>> keys;
     keys.reserve(items.size());
     for (std::size_t i = 0; i < items.size(); ++i) keys.emplace_back(treeOrderKey(coordOf(items[i])), i);
-    std::sort(keys.begin(), keys.end());
-    for (const auto& key : keys) order.push_back(key.second);
+    takeSorted(keys);
     return order;
 }
 

@@ -254,8 +254,7 @@ public:
         openvdb::GridPtrVec grids;
         NamedGridMap named;
         for (const Entry& e : mEntries) {
-            e.descriptor.seekToGrid(mStream);
-            Archive::readGrid(e.grid, e.descriptor, mStream);
+            readEntry(e);
             grids.push_back(e.grid);
             named[e.descriptor.uniqueName()] = e.grid;
         }
@@ -267,14 +266,11 @@ public:
     /// at a time, not the whole file's. Returns how many were read.
     std::size_t readEachGrid()
     {
-        std::size_t read = 0;
         for (Entry& e : mEntries) {
-            e.descriptor.seekToGrid(mStream);
-            Archive::readGrid(e.grid, e.descriptor, mStream);
+            readEntry(e);
             e.grid.reset();
-            ++read;
         }
-        return read;
+        return mEntries.size();
     }
 
 private:
@@ -283,6 +279,12 @@ private:
         openvdb::io::GridDescriptor descriptor;
         openvdb::GridBase::Ptr grid;
     };
+
+    void readEntry(const Entry& e)
+    {
+        e.descriptor.seekToGrid(mStream);
+        Archive::readGrid(e.grid, e.descriptor, mStream);
+    }
 
     void readFileHeader()
     {

@@ -185,12 +185,16 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
       mMaxHeight(std::clamp(maxHeight, 0.0, double(surface.background()) - 2.0 * surface.voxelSize()[0]))
 {
     if (mMaxHeight <= 0.0) return;
-    // Voxels within the layer's height plus the re-initialization's reach of the zero crossing are
-    // lowered. Deeper inside, lowering would move no crossing; further out in the air, plan() marches
-    // the distance from the lowered ones (marchAirAbove). Lowered by the layer's height too, air far
-    // above a curved surface sank faster than the surface under it rose, until it formed pockets of
-    // snow in mid-air.
+    // Voxels are lowered from the re-initialization's reach under the zero crossing (depth) to the
+    // layer's height plus that reach above it (reach): the new surface's band. The new crossing lies
+    // above the old, so deeper voxels lie deeper still under it: lowering them would move no crossing
+    // and the re-initialization reads no further. (Lowered down to the reach as well, a Figure 10
+    // layer wrote 1.3 times as many voxels and its deposits took 1.2 times as long; the fidelity scenes'
+    // kept snow is the same within a point.) Further out in the air, plan() marches the distance from the lowered ones
+    // (marchAirAbove). Lowered by the layer's height too, air far above a curved surface sank faster
+    // than the surface under it rose, until it formed pockets of snow in mid-air.
     const float reach = mReach = float(mMaxHeight + kReinitReachVoxels * mDx);
+    const float depth = float(kReinitReachVoxels * mDx);
     mSurfacePoint = surfacePoint;
     mWidest = widest;
     // Every voxel the layer can touch has d < widest: the flood's, the Dijkstra's and the fast march's
@@ -254,7 +258,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
         if (d >= widest) continue;
         const float old = phi.getValue(ijk);
-        if (old < -reach || old > reach || objectAt(ijk)) continue;
+        if (old < -depth || old > reach || objectAt(ijk)) continue;
         const openvdb::Coord l = local(ijk);
         nearBits.set(l[0], l[1], l[2]);
         near.push_back(ijk);
@@ -277,7 +281,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     });
     // The objects' voxels under the new snow, so phi_D stays a distance through the old surface (left
     // as they were, the object's skin stayed near zero under the snow, and OpenVDB's volume measure
-    // counted it as surface): those within the reach whose nearest face (read off phi_S) lies against
+    // counted it as surface): those within the depth whose nearest face (read off phi_S) lies against
     // a free voxel of the layer. The voxels of a wall nearer its other face keep their values: the
     // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
     // directions, a box dilation done axis by axis on bits, BoxBits.h) of a free voxel of the layer.
@@ -296,7 +300,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
         if (d >= widest || !isObject(ijk)) return;
         const float old = phiAcc.getValue(ijk);
-        if (old < -reach) return;
+        if (old < -depth) return;
         const openvdb::Vec3d outward = gradient(obj, ijk);
         if (outward.length() < 1e-9) return;
         const openvdb::Vec3d n = outward / outward.length();

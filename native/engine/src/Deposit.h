@@ -57,8 +57,9 @@ double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, con
 /// distance of x's foot (its nearest point of the zero crossing) from x_s, H the stable height over R for
 /// the slope at the foot (ShapeFunction::stableHeight), rim the most a rise from the nearest rim past the
 /// limit allows (taperAtRims): the layer thins out where the surface steepens and is absent past the
-/// limit (overhangs, walls). The free voxels within its reach of the zero crossing and joined to x_s
-/// through such voxels take part, and the objects' voxels under them: a layer spreads along the surface,
+/// limit (overhangs, walls). The free voxels near the zero crossing (from the re-initialization's reach
+/// under it to the layer's height and that reach above it) and joined to x_s through such voxels take
+/// part, and the objects' voxels under them: a layer spreads along the surface,
 /// never through a wall or a roof. The air above is marched again as a distance (plan()).
 ///
 /// Why: a deposit F_s stands on the tangent plane at its centre. On a surface curved at the domain's

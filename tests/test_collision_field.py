@@ -1,4 +1,4 @@
-"""Packages wider than the narrow band: the 10-voxel band and the coarse collision field past it give the
+"""Packages wider than the narrow band: the 8-voxel band and the coarse collision field past it give the
 snow a band of r/dx + 2 voxels gives (shelter, depth on open ground, the volume accounts), and the estimate
 counts the field."""
 
@@ -9,7 +9,7 @@ import pytest
 import snowbuild
 import fidelity
 
-K = 10  # package radius in voxels: band r/dx + 2 = 12 against 10 with the field
+K = 10  # package radius in voxels: band r/dx + 2 = 12 against 8 with the field
 DX = 0.01
 
 
@@ -34,8 +34,9 @@ def slabs():
     return {"wide": _slab(True), "narrow": _slab(False)}
 
 
-def test_the_band_stops_at_ten_voxels():
-    assert snowbuild.required_half_width(K * DX, DX) == 10
+def test_the_band_stops_at_eight_voxels():
+    assert snowbuild.required_half_width(K * DX, DX) == 8
+    assert snowbuild.required_half_width(0.06, DX) == 8
     assert snowbuild.required_half_width(0.05, DX) == 7  # r/dx + 2: no field needed
     assert snowbuild.required_half_width(0.001, DX) == 3
 

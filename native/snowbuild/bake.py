@@ -176,7 +176,7 @@ def frame_path(directory: str | os.PathLike, frame: int, ext: str = "vdb") -> st
 
 
 def band_half_width(radius: float, voxel_size: float) -> float:
-    """Narrow-band half width in voxels: ceil(r / dx) + 2, clamped to [3, 10] (beyond, the engine's coarse
+    """Narrow-band half width in voxels: ceil(r / dx) + 2, clamped to [3, 8] (beyond, the engine's coarse
     collision field answers the contact test |phi| <= r)."""
     return float(_core.required_half_width(radius, voxel_size))
 

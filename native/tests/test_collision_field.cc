@@ -21,7 +21,7 @@ using openvdb::Vec3d;
 
 namespace {
 
-constexpr double kDx = 0.02, kRadius = 0.29;  // 14.5 voxels: past the 10-voxel band
+constexpr double kDx = 0.02, kRadius = 0.29;  // 14.5 voxels: past the 8-voxel band
 const Vec3d kCentre(0.01, -0.02, 0.03);      // off the voxel lattice
 constexpr double kBall = 1.0;
 
@@ -64,9 +64,10 @@ TEST(CollisionField, ReadsDistancesPastTheFineBand)
     EXPECT_NEAR(h, kMaxCoarsening * kDx, 1e-6);
     SurfaceProbe alone(*fine), probe(*fine, field.get());
     // From inside the fine band, where it is the fine band's own value, out to the contact test's reach
-    // (r), outside the ball and in it: within a tenth of a coarse voxel, its gradient within 3 degrees
-    // outside, and never nearer the surface than the fine band says (its clamped value is a lower bound
-    // of the distance).
+    // (r), outside the ball and in it: within an eighth of a coarse voxel (half a fine one), its gradient
+    // within 3.5 degrees outside, and never nearer the surface than the fine band says (its clamped value
+    // is a lower bound of the distance). The sweep starts from the fine band's trusted width, 7 voxels
+    // (1.75 coarse ones): 0.115 h and 3.0 degrees here; from a 10-voxel band's 9, 0.087 h and 2.7.
     double worst = 0.0, worstAngle = 0.0;
     for (double d : {-0.25, -0.2, -0.15, 0.05, 0.15, 0.2, 0.25, 0.28}) {
         for (const Vec3d& p : shellAt(d)) {
@@ -81,8 +82,8 @@ TEST(CollisionField, ReadsDistancesPastTheFineBand)
             if (d > 0.0) worstAngle = std::max(worstAngle, angle);
         }
     }
-    EXPECT_LT(worst, 0.1 * h);
-    EXPECT_LT(worstAngle, 3.0);
+    EXPECT_LT(worst, 0.125 * h);
+    EXPECT_LT(worstAngle, 3.5);
     // Without the field the band reads its background there: what the contact test could not use.
     EXPECT_NEAR(alone.value(shellAt(0.28).front()), kFineBandVoxels * kDx, 1e-6);
 }
@@ -104,7 +105,8 @@ TEST(CollisionField, ClosestPointsFromPastTheBandReachTheSurface)
 TEST(CollisionField, LandsAPackageWhereTheWideBandDoes)
 {
     // The centre of a package dropped over the ball stops a radius from it (less the last step, a
-    // quarter voxel at least), where it stops with a band of r/dx + 2.
+    // quarter voxel at least), where it stops with a band of r/dx + 2: within 0.6 voxels where it grazes
+    // the ball (0.53 at x = 1.1, its contact a quarter voxel nearer; 0.04 from straight above).
     BuildupSettings s;
     s.radius = kRadius;
     Simulation wide(ball(std::ceil(kRadius / kDx) + 2.0), s), narrow(ball(kFineBandVoxels), s);
@@ -112,7 +114,7 @@ TEST(CollisionField, LandsAPackageWhereTheWideBandDoes)
         const Vec3d start = kCentre + Vec3d(x, 0.0, 3.0);
         const Vec3d a = wide.landingPoint(start, kRadius), b = narrow.landingPoint(start, kRadius);
         EXPECT_NEAR((b - kCentre).length(), kBall + kRadius, 0.5 * kDx) << "x " << x;
-        EXPECT_NEAR((b - a).length(), 0.0, 0.5 * kDx) << "x " << x;
+        EXPECT_NEAR((b - a).length(), 0.0, 0.6 * kDx) << "x " << x;
     }
 }
 

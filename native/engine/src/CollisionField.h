@@ -11,10 +11,13 @@
 
 namespace snow::_internal {
 
-/// Half width (voxels) of phi_D's fine narrow band: what the deposits and the draped layer read (a layer's
-/// reach is kHoldDrapeVoxels + kReinitReachVoxels, its feet's stencils two voxels more) and a voxel to
-/// spare. Questions that read further (up to r, or a deposit domain's rim) go to a CollisionField.
-constexpr double kFineBandVoxels = 10.0;
+/// Half width (voxels) of phi_D's fine narrow band: what the deposits and the draped layer read. A layer
+/// lowers voxels up to kHoldDrapeVoxels + kReinitReachVoxels above the zero crossing and reads the
+/// gradient a voxel further (its feet's slopes are read at the crossing itself). Questions that read
+/// further (up to r, or a deposit domain's rim) go to a CollisionField. At 10 voxels (a voxel to spare
+/// and the march of the air past a layer's reach two more), Figure 10's deposits took 1.26 times as
+/// long over 4 seeds, its snow the same within their spread.
+constexpr double kFineBandVoxels = 8.0;
 
 /// Coarse voxels per fine voxel side at most: the coarse field must still resolve a package (h <= r / 2).
 constexpr int kMaxCoarsening = 4;

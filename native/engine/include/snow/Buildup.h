@@ -94,7 +94,7 @@ class Simulation
 public:
     /// Start without snow. @a solid must be a level set whose half width is at least
     /// requiredHalfWidth(): r / dx + 2 voxels, so that the collision test |phi_D| <= r reads real
-    /// distances, or 10 voxels for larger packages, whose contact test then reads a coarse collision
+    /// distances, or 8 voxels for larger packages, whose contact test then reads a coarse collision
     /// field beyond the band.
     Simulation(openvdb::FloatGrid::Ptr solid, const BuildupSettings& settings);
 

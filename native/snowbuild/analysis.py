@@ -19,7 +19,7 @@ def top_surface_height(level_set: LevelSet, xs, ys, z_range: tuple[float, float]
     """
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
     zs = np.arange(z_range[1], z_range[0] - dz, -dz)
-    rows_per_chunk = max(1, 2_000_000 // max(1, len(xs) * len(zs)))
+    rows_per_chunk = max(1, 500_000 // max(1, len(xs) * len(zs)))
     return np.concatenate([_top_rows(level_set, xs, ys[i:i + rows_per_chunk], zs, dz)
                            for i in range(0, len(ys), rows_per_chunk)], axis=0)
 

@@ -4,13 +4,19 @@
 #include "snow/ScanConvert.h"
 #include "snow/VdbFile.h"
 
+#include "FileOutBuf.h"
 #include "ImageStreamBuf.h"
+
+#include <openvdb/io/Archive.h>
 
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <sstream>
+#include <fcntl.h>
+#include <unistd.h>
 #include <vector>
 
 using namespace snow;
@@ -33,6 +39,55 @@ TEST(VdbFile, RoundTripKeepsGridsAndMetadata)
     auto readGrid = openvdb::gridPtrCast<openvdb::FloatGrid>(back.grids[0]);
     EXPECT_EQ(readGrid->activeVoxelCount(), grid->activeVoxelCount());
     std::filesystem::remove(path);
+}
+
+namespace {
+struct SeekableArchive : openvdb::io::Archive
+{
+    void writeTo(std::ostream& os, const openvdb::GridPtrVec& grids) const { write(os, grids, true, openvdb::MetaMap()); }
+};
+} // namespace
+
+// The archive OpenVDB writes through FileOutBuf, which seeks back to fill in each grid's offsets, is the
+// one it writes into a string stream, byte for byte (its UUID aside): with buffers of 16 bytes (a drain every few values,
+// a leaf's buffer written straight out, seeks inside and outside what is buffered) and of 1 MB.
+TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
+{
+    initializeOpenVdb();
+    ScanOptions o;
+    o.voxelSize = 0.05;
+    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    auto other = grid->deepCopy();
+    other->setName("other");
+    const openvdb::GridPtrVec grids{grid, other};
+    std::ostringstream expected(std::ios::out | std::ios::binary);
+    SeekableArchive().writeTo(expected, grids);
+    for (const std::size_t bufferBytes : {std::size_t(16), std::size_t(1) << 20}) {
+        const auto path = (std::filesystem::temp_directory_path() / "snow_outbuf.vdb").string();
+        std::filesystem::remove(path);
+        const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0644);
+        ASSERT_GE(fd, 0);
+        _internal::FileOutBuf buffer(fd, bufferBytes);
+        {
+            std::ostream os(&buffer);
+            SeekableArchive().writeTo(os, grids);
+            EXPECT_TRUE(bool(os));
+        }
+        EXPECT_TRUE(buffer.finish());
+        EXPECT_EQ(buffer.error(), 0);
+        EXPECT_EQ(std::size_t(buffer.size()), expected.str().size());
+        ::close(fd);
+        std::ifstream in(path, std::ios::binary);
+        const std::string written((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        // Every byte but the header's 36-character UUID, new for each archive (after the magic number,
+        // the versions and the offsets flag: 21 bytes).
+        ASSERT_EQ(written.size(), expected.str().size());
+        constexpr std::size_t kUuidAt = 21, kUuidLength = 36;
+        EXPECT_TRUE(written.compare(0, kUuidAt, expected.str(), 0, kUuidAt) == 0) << "buffer " << bufferBytes;
+        EXPECT_TRUE(written.compare(kUuidAt + kUuidLength, std::string::npos, expected.str(), kUuidAt + kUuidLength,
+                                    std::string::npos) == 0) << "buffer " << bufferBytes;
+        std::filesystem::remove(path);
+    }
 }
 
 TEST(VdbFile, AFileReadsTheSameWholeInMemoryAsThroughAFileBuffer)

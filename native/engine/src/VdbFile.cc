@@ -2,6 +2,7 @@
 
 #include "snow/Error.h"
 
+#include "FileOutBuf.h"
 #include "ImageStreamBuf.h"
 
 #include <openvdb/io/Archive.h>
@@ -20,7 +21,7 @@
 #include <mutex>
 #include <vector>
 #include <fcntl.h>
-#include <sstream>
+#include <ostream>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -72,16 +73,21 @@ int createExclusive(const std::string& path)
     throw FileError("cannot create '" + path + "': " + systemReason(errno));
 }
 
-void writeAll(int fd, const std::string& bytes, const std::string& path)
+/// OpenVDB's archive of @a grids written to @a fd (the temporary file @a temporary, for @a path) as it is
+/// made, not gathered in memory first; returns its length.
+std::size_t writeArchive(int fd, const openvdb::GridPtrVec& grids, const openvdb::MetaMap& meta, const std::string& path,
+                         const std::string& temporary)
 {
-    std::size_t done = 0;
-    while (done < bytes.size()) {
-        const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-        if (n < 0 && errno == EINTR) continue;
-        if (n <= 0) throw FileError("cannot write '" + path + "': " + systemReason(n < 0 ? errno : ENOSPC));
-        done += std::size_t(n);
+    FileOutBuf buffer(fd);
+    std::ostream os(&buffer);
+    try {
+        SeekableArchive().writeTo(os, grids, meta);
+    } catch (const std::exception& e) {
+        if (buffer.error() == 0) throw FileError("cannot write '" + path + "': " + e.what());
     }
-    if (::fsync(fd) != 0) throw FileError("cannot write '" + path + "' to disk: " + systemReason(errno));
+    if (!buffer.finish()) throw FileError("cannot write '" + temporary + "': " + systemReason(buffer.error()));
+    if (!os) throw FileError("cannot write '" + temporary + "': the stream failed; check the disk");
+    return std::size_t(buffer.size());
 }
 
 // ---- Reading a file of unknown origin in bounded memory and time --------------------------------------
@@ -430,22 +436,16 @@ void writeVdbAtomic(const std::string& path, const openvdb::GridPtrVec& grids, c
     }
     openvdb::MetaMap fileMeta(meta);
     fileMeta.insertMeta("snowbuild_version", openvdb::StringMetadata(projectVersion()));
-    std::ostringstream buffer(std::ios::out | std::ios::binary);
-    try {
-        _internal::SeekableArchive().writeTo(buffer, grids, fileMeta);
-    } catch (const std::exception& e) {
-        throw FileError("cannot write '" + path + "': " + e.what());
-    }
-    const std::string bytes = std::move(buffer).str();
 
     const std::string temporary = path + ".tmp" + std::to_string(::getpid());
     int fd = _internal::createExclusive(temporary);
     try {
-        _internal::writeAll(fd, bytes, temporary);
+        const std::size_t size = _internal::writeArchive(fd, grids, fileMeta, path, temporary);
+        if (::fsync(fd) != 0) throw FileError("cannot write '" + temporary + "' to disk: " + _internal::systemReason(errno));
         const int closed = ::close(fd);
         fd = -1;
         if (closed != 0) throw FileError("cannot write '" + temporary + "': " + _internal::systemReason(errno));
-        _internal::verifyWritten(temporary, bytes.size(), grids.size());
+        _internal::verifyWritten(temporary, size, grids.size());
     } catch (const std::exception& e) {
         if (fd >= 0) ::close(fd);
         ::unlink(temporary.c_str());

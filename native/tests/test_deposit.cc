@@ -207,6 +207,39 @@ TEST(Deposit, DrapedLayerFollowsACurvedSurfaceAndAddsWhatItMeasures)
     EXPECT_NEAR(at(*surface, openvdb::Vec3d(0.2, 0, 0)), flank, 0.1 * kLayerVoxel);
 }
 
+TEST(Deposit, DrapedLayerLowersOnlyTheNewSurfacesBand)
+{
+    // The ball's cap at the layer's full height: it lowers phi_D from the re-initialization's reach
+    // under the old crossing to its height and that reach above it, and marches the air further out;
+    // nothing deeper (lowering it would move no crossing), yet every voxel of that span under the cap.
+    const auto solid = scanned({test::sphere(0.2, openvdb::Vec3d(0.0))});
+    const auto surface = solid->deepCopy();
+    const double height = 4.0 * kLayerVoxel, depth = kReinitReachVoxels * kLayerVoxel;
+    const DrapedLayer layer(*surface, *solid, openvdb::Vec3d(0, 0, 0.2), 0.3, 15.0, height);
+    const DepositPlan plan = layer.plan(0.3, 0.8, height);
+    ASSERT_GT(plan.added, 1e-3);
+    auto acc = surface->getConstAccessor();
+    std::int64_t deeper = 0, span = 0;
+    for (const auto& [ijk, value] : plan.writes) {
+        const float old = acc.getValue(ijk);
+        if (old < -depth - 1e-6) ++deeper;
+        if (old >= -depth && old <= 0.0f) ++span;
+    }
+    EXPECT_EQ(deeper, 0);
+    // The top's column: every voxel within the reach under the crossing is written (those half a voxel
+    // off the reach's end left out: the scan's values there could fall either side of it).
+    std::int64_t column = 0, written = 0;
+    for (int k = -int(kReinitReachVoxels); k <= 0; ++k) {
+        const openvdb::Coord ijk(0, 0, 20 + k);
+        if (acc.getValue(ijk) < -depth + 0.5 * kLayerVoxel || acc.getValue(ijk) > 0.0f) continue;
+        ++column;
+        for (const auto& w : plan.writes) written += w.first == ijk;
+    }
+    EXPECT_GE(column, 2);
+    EXPECT_EQ(written, column);
+    EXPECT_GT(span, 0);
+}
+
 TEST(Deposit, DrapedLayerNeverComesOutOnAWallsOtherFace)
 {
     // A ground with a wall two voxels thick standing on it; the layer's site right at the wall's foot.

@@ -49,8 +49,9 @@ struct SeekableArchive : openvdb::io::Archive
 } // namespace
 
 // The archive OpenVDB writes through FileOutBuf, which seeks back to fill in each grid's offsets, is the
-// one it writes into a string stream, byte for byte (its UUID aside): with buffers of 16 bytes (a drain every few values,
-// a leaf's buffer written straight out, seeks inside and outside what is buffered) and of 1 MB.
+// one it writes into a string stream, byte for byte (its UUID aside): with buffers of 16 bytes (a drain
+// every few values, a leaf's buffer written straight out, seeks inside and outside what is buffered)
+// and of 1 MB.
 TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
 {
     initializeOpenVdb();

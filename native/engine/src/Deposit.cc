@@ -189,10 +189,11 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // layer's height plus that reach above it (reach): the new surface's band. The new crossing lies
     // above the old, so deeper voxels lie deeper still under it: lowering them would move no crossing
     // and the re-initialization reads no further. (Lowered down to the reach as well, a Figure 10
-    // layer wrote 1.3 times as many voxels and its deposits took 1.2 times as long; the fidelity scenes'
-    // kept snow is the same within a point.) Further out in the air, plan() marches the distance from the lowered ones
-    // (marchAirAbove). Lowered by the layer's height too, air far above a curved surface sank faster
-    // than the surface under it rose, until it formed pockets of snow in mid-air.
+    // layer wrote 1.3 times as many voxels and its deposits took 1.2 times as long; the fidelity
+    // scenes' kept snow is the same within a point.) Further out in the air, plan() marches the
+    // distance from the lowered ones (marchAirAbove). Lowered by the layer's height too, air far above
+    // a curved surface sank faster than the surface under it rose, until it formed pockets of snow in
+    // mid-air.
     const float reach = mReach = float(mMaxHeight + kReinitReachVoxels * mDx);
     const float depth = float(kReinitReachVoxels * mDx);
     mSurfacePoint = surfacePoint;

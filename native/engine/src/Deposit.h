@@ -59,8 +59,8 @@ double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, con
 /// limit allows (taperAtRims): the layer thins out where the surface steepens and is absent past the
 /// limit (overhangs, walls). The free voxels near the zero crossing (from the re-initialization's reach
 /// under it to the layer's height and that reach above it) and joined to x_s through such voxels take
-/// part, and the objects' voxels under them: a layer spreads along the surface,
-/// never through a wall or a roof. The air above is marched again as a distance (plan()).
+/// part, and the objects' voxels under them: a layer spreads along the surface, never through a wall or
+/// a roof. The air above is marched again as a distance (plan()).
 ///
 /// Why: a deposit F_s stands on the tangent plane at its centre. On a surface curved at the domain's
 /// scale (a 10 cm package on the Figure 10 bunny's back, the snow round a ground's corners) the plane's

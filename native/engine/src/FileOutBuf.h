@@ -46,12 +46,7 @@ protected:
 
     std::streamsize xsputn(const char* s, std::streamsize n) override
     {
-        if (n <= epptr() - pptr()) {
-            std::copy(s, s + n, pptr());
-            pbump(int(n));
-            return n;
-        }
-        if (!drain()) return 0;
+        if (n > epptr() - pptr() && !drain()) return 0;
         if (n <= epptr() - pptr()) {
             std::copy(s, s + n, pptr());
             pbump(int(n));

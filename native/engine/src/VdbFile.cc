@@ -83,6 +83,7 @@ std::size_t writeArchive(int fd, const openvdb::GridPtrVec& grids, const openvdb
     try {
         SeekableArchive().writeTo(os, grids, meta);
     } catch (const std::exception& e) {
+        // After a failed write, what OpenVDB throws follows from it: the write's reason is reported below.
         if (buffer.error() == 0) throw FileError("cannot write '" + path + "': " + e.what());
     }
     if (!buffer.finish()) throw FileError("cannot write '" + temporary + "': " + systemReason(buffer.error()));

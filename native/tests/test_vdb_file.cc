@@ -21,12 +21,20 @@
 
 using namespace snow;
 
+namespace {
+/// A unit box scan-converted at @a voxelSize: the grid most of these files hold.
+openvdb::FloatGrid::Ptr unitBox(double voxelSize)
+{
+    ScanOptions o;
+    o.voxelSize = voxelSize;
+    return scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+}
+} // namespace
+
 TEST(VdbFile, RoundTripKeepsGridsAndMetadata)
 {
     initializeOpenVdb();
-    ScanOptions o;
-    o.voxelSize = 0.1;
-    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    auto grid = unitBox(0.1);
     const auto path = (std::filesystem::temp_directory_path() / "snow_roundtrip.vdb").string();
     openvdb::MetaMap meta;
     meta.insertMeta("frame", openvdb::Int64Metadata(7));
@@ -55,9 +63,7 @@ struct SeekableArchive : openvdb::io::Archive
 TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
 {
     initializeOpenVdb();
-    ScanOptions o;
-    o.voxelSize = 0.05;
-    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    auto grid = unitBox(0.05);
     auto other = grid->deepCopy();
     other->setName("other");
     const openvdb::GridPtrVec grids{grid, other};
@@ -157,9 +163,7 @@ std::string refusal(const std::string& path, const VdbReadOptions& options = Vdb
 TEST(VdbFile, ACutFileIsRefusedNamingItAtEveryCut)
 {
     initializeOpenVdb();
-    ScanOptions o;
-    o.voxelSize = 0.05;
-    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    auto grid = unitBox(0.05);
     const auto dir = std::filesystem::temp_directory_path();
     const auto whole = (dir / "snow_whole.vdb").string(), cut = (dir / "snow_cut.vdb").string();
     openvdb::MetaMap meta;
@@ -191,9 +195,7 @@ TEST(VdbFile, ACutFileIsRefusedNamingItAtEveryCut)
 TEST(VdbFile, GridsClaimingMoreThanTheBudgetAreRefusedBeforeTheyAreRead)
 {
     initializeOpenVdb();
-    ScanOptions o;
-    o.voxelSize = 0.05;
-    auto grid = scanConvert({test::box({0, 0, 0}, {1, 1, 1})}, o);
+    auto grid = unitBox(0.05);
     const auto path = (std::filesystem::temp_directory_path() / "snow_budget.vdb").string();
     writeVdbAtomic(path, {grid}, openvdb::MetaMap());
     VdbReadOptions tight;

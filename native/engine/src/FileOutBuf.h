@@ -27,7 +27,7 @@ public:
     }
 
     /// Writes out what is buffered; false (with error() set) where a write failed, now or before.
-    bool finish() { return drain() && mError == 0; }
+    bool finish() { return drain(); }
     /// The errno of the first failed write or seek; 0 if none.
     int error() const { return mError; }
     /// The file's length as written so far (the furthest byte reached, buffered ones included).

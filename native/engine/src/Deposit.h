@@ -234,13 +234,15 @@ private:
         std::unique_ptr<float[]> mValue;
         std::vector<std::uint8_t> mFlags;
     };
-    /// Boxes of more voxels than this keep plan()'s scratch by blocks (ScratchLayout::BySize): 64 MB
-    /// of values. Below it the memory saved is not worth the time: a layer in a box of 5.4 million
-    /// voxels (BM_DrapedLayerFine) takes 7% longer by blocks. The 512^3 bunny's boxes (33 million on
-    /// average) are past it, and there blocks lower the run's peak by 60 MB (1655 to 1594 MB, 2
-    /// frames) in the same time. The paper scenes' boxes are far below (Figure 10's 0.5, Figure 11's
-    /// 2.8 million voxels).
-    static constexpr std::size_t kBlockedScratchVoxels = std::size_t(16) << 20;
+    /// Boxes of more voxels than this keep their scratch by blocks (ScratchLayout::BySize): 16 MB of
+    /// march values, 32 MB of taper cells. By lines, a box's scratch is dense: at 16 million voxels (the
+    /// bound before) a layer's taper took 144 MB and its march 80, and a thread kept up to 64 MB of each
+    /// from layer to layer; the 512^3 bunny's smaller layers (its remainders') were such boxes, and with
+    /// this bound its peak over 2 frames is 645-652 MB instead of 734-739 in the same time (5.5 + 13.3 s
+    /// against 5.7 + 14.7). A layer in a box of 5.4 million voxels (BM_DrapedLayerFine) takes 7% longer
+    /// by blocks; the 256^3 bunny (boxes about 4 million) runs in the same time and peak. The paper
+    /// scenes' boxes are below it (Figure 10's 0.5, Figure 11's 2.8 million voxels).
+    static constexpr std::size_t kBlockedScratchVoxels = std::size_t(4) << 20;
     /// Whether scratch over @a voxels voxels is kept by blocks under @a layout.
     static bool byBlocks(ScratchLayout layout, std::size_t voxels)
     {

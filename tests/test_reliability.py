@@ -306,6 +306,41 @@ def test_one_simulation_refuses_a_second_thread():
     assert refused >= 1
 
 
+def test_the_surface_is_refused_while_a_frame_writes_it_and_a_held_one_never_changes():
+    # A frame runs on phi_D itself when nothing holds sim.surface; meanwhile reading it from another thread
+    # is refused with a RuntimeError, never handed out half written. Held, it is never changed.
+    solid = snowbuild.scan_convert([slab((-0.5, -0.5, -0.2), (0.5, 0.5, 0.0), "ground")], 0.025, half_width=4)
+    s = snowbuild.BuildupSettings()
+    s.radius, s.snowfall = 0.05, 0.05
+    sim = snowbuild.Simulation(solid, s)
+    pts = np.random.default_rng(3).uniform([-0.5, -0.5, -0.1], [0.5, 0.5, 0.2], size=(5000, 3))
+    held = sim.surface
+    before = held.sample(pts)
+    sim.run_frame()
+    assert np.array_equal(held.sample(pts), before) and not np.array_equal(sim.surface.sample(pts), before)
+    del held
+    refused = 0
+    for _ in range(5):
+        started = threading.Event()
+
+        def frame():
+            started.set()
+            sim.run_frame()
+
+        t = threading.Thread(target=frame)
+        t.start()
+        started.wait()
+        time.sleep(0.002)
+        try:
+            sim.snow_layer()
+        except RuntimeError as error:
+            assert "being written by a frame running in another thread" in str(error)
+            refused += 1
+        t.join()
+    assert refused >= 1 and sim.frame == 6
+    assert sim.surface.active_voxel_count > 0
+
+
 def test_wind_velocity_at_a_nan_point_is_a_value_error():
     solid = snowbuild.scan_convert([slab((-1, -1, -0.2), (1, 1, 0.0), "ground")], 0.1, half_width=3)
     s = snowbuild.BuildupSettings()

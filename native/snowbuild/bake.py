@@ -66,7 +66,7 @@ __all__ = [
 SCAN_POLL = 0.02  # seconds between two looks at the interrupter while the scan conversion runs
 # A frame's files are written while the next frame runs up to this many active voxels in its grids (one
 # grid read back at a time, about 50 MB at most; the 512^3 bunny's solid alone holds 16 million): see
-# Bake._run_frame_writing.
+# Bake._run_locked.
 OVERLAP_MAX_VOXELS = 12_000_000
 FORMAT = "snowbuild-frame"
 FORMAT_VERSION = 2  # 2: "files" binds each frame's VDBs (size, sha256)
@@ -149,7 +149,7 @@ def _active_voxels(snap: "_Snapshot") -> int:
 
 
 class _Snapshot(NamedTuple):
-    """A frame's grids and figures, copied out of the simulation to be written."""
+    """A frame's grids and figures, as the simulation left them, to be written (held, they stay so)."""
     frame: int
     surface: Any
     solid: Any
@@ -581,20 +581,16 @@ class Bake:
     def _run_frame_writing(self, sim: Any, previous: Optional["_Snapshot"], last: int,
                            result: "BakeResult") -> tuple[dict, float]:
         """Run the simulation's next frame and return (its statistics, its seconds); meanwhile write and
-        report the frame before it, if any (its grids are the engine's own, which the next frame never
-        changes). Its files then cost the bake no time of its own where the frame leaves a core free (the
-        engine's serial parts), and it is reported as soon as they are whole, as before. Not beside a
-        frame whose grids hold more than OVERLAP_MAX_VOXELS: the file's bytes and its read-back would add
-        to the next frame's peak memory."""
+        report the frame before it, if any (its grids are the engine's own, which the next frame leaves as
+        they are while they are held: it runs on a copy). Its files then cost the bake no time of its own
+        where the frame leaves a core free (the engine's serial parts), and it is reported as soon as they
+        are whole, as before."""
         def frame() -> tuple[dict, float]:
             t0 = time.perf_counter()
             stats = sim.run_frame(self.interrupter)
             return stats, time.perf_counter() - t0
 
         if previous is None:
-            return frame()
-        if _active_voxels(previous) > OVERLAP_MAX_VOXELS:
-            self._report_written(previous, last, result)
             return frame()
         return run_beside(frame, lambda: self._report_written(previous, last, result), self.interrupter,
                           "snowbuild-frame")
@@ -674,6 +670,12 @@ class Bake:
                 to_write = self._snapshot(sim, 0, {}, {"scan_seconds": scan_s})
                 frame = 1
             for frame in range(frame, last + 1):
+                # Not beside a frame whose grids hold more than OVERLAP_MAX_VOXELS: the file's bytes and its
+                # read-back would add to the next frame's peak memory. Written first and let go of, so the
+                # frame runs on phi_D itself instead of a copy (107 MB on the 512^3 bunny).
+                if to_write is not None and _active_voxels(to_write) > OVERLAP_MAX_VOXELS:
+                    self._report_written(to_write, last, result)
+                    to_write = None
                 stats, run_s = self._run_frame_writing(sim, to_write, last, result)
                 to_write = self._snapshot(sim, frame, stats, {"frame_seconds": run_s})
             if to_write is not None:

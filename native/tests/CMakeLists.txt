@@ -4,6 +4,7 @@ add_executable(snowengine_tests
   test_buildup.cc
   test_collision_field.cc
   test_deposit.cc
+  test_frame_backup.cc
   test_package_tracer.cc
   test_mesh.cc
   test_scan_convert.cc

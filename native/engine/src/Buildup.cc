@@ -3,6 +3,7 @@
 #include "CollisionField.h"
 #include "Deposit.h"
 #include "DepositRule.h"
+#include "LeafBackup.h"
 #include "PackageTracer.h"
 #include "RunningCall.h"
 #include "SurfacePath.h"
@@ -134,6 +135,7 @@ struct FrameRun : DepositRun
 {
     FrameStats stats;
     std::deque<Package> queue;
+    LeafBackup* backup = nullptr;  ///< keeps each leaf of phi_D before it is first written (null: a copy)
 };
 
 std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceContext& context,
@@ -278,7 +280,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
             wave[k]->plan = planPackage(run, batch[wave[k]->index], wave[k]->site);
         });
         for (ScheduledDeposit* d : wave) {
-            applyPlan(run.surface, d->plan.layer ? changed.layers : changed.deposits, d->plan);
+            applyPlan(run.surface, d->plan.layer ? changed.layers : changed.deposits, d->plan, run.backup);
             PathAudit audit(run.context.solid, run.context.voxelSize);
             d->lowest = remainderStart(run, d->site, audit);
             d->crossings = audit.crossings();
@@ -446,16 +448,56 @@ void Simulation::checkGrids() const
     _internal::CollisionField::checkBudget(*mSurface, mSettings.radius, kCollisionBudgetBytes);
 }
 
+openvdb::FloatGrid::Ptr Simulation::surface() const
+{
+    const std::lock_guard<std::mutex> lock(*mSurfaceLock);
+    if (mInPlace) {
+        throw Busy("this Simulation's surface is being written by a frame running in another thread; read it "
+                   "once runFrame() has returned");
+    }
+    return mSurface;
+}
+
+/// A frame runs on phi_D itself where nothing else holds it, keeping each leaf before its first write so
+/// that a cancel or an error puts phi_D back (LeafBackup): a copy of the whole grid was the largest
+/// allocation of a frame (a 512^3 frame's phi_D is 107 MB; it writes 59% of its leaves). Held elsewhere
+/// (a bake writing the last frame's file while this one runs), phi_D stays as it is and the frame runs on
+/// a copy.
 FrameStats Simulation::runFrame(Interrupter* interrupter)
 {
     const _internal::RunningCall running(*mRunning, "runFrame()");
-    Stopwatch total, stage;
     throwIfCanceled(interrupter, 0);
-    openvdb::FloatGrid::Ptr work = mSurface->deepCopy();  // a cancel leaves mSurface untouched
+    std::unique_ptr<LeafBackup> backup;
+    {
+        const std::lock_guard<std::mutex> lock(*mSurfaceLock);
+        mInPlace = mSurface.use_count() == 1;
+        if (mInPlace) backup = std::make_unique<LeafBackup>(mSurface->tree());
+    }
+    struct InPlaceEnds  // on every way out, after a restore
+    {
+        Simulation& sim;
+        ~InPlaceEnds()
+        {
+            const std::lock_guard<std::mutex> lock(*sim.mSurfaceLock);
+            sim.mInPlace = false;
+        }
+    } ends{*this};
+    try {
+        return runFrameOn(backup.get(), interrupter);
+    } catch (...) {
+        if (backup) backup->restore();
+        throw;
+    }
+}
+
+FrameStats Simulation::runFrameOn(LeafBackup* backup, Interrupter* interrupter)
+{
+    Stopwatch total, stage;
+    openvdb::FloatGrid::Ptr work = backup ? mSurface : mSurface->deepCopy();  // a cancel leaves mSurface as it was
 
     const double dx = work->voxelSize()[0];
     FrameRun run{{*work, mSettings, {}, mSettings.minPackageVolume > 0 ? mSettings.minPackageVolume : kDefaultMinVoxels * dx * dx * dx},
-                 {}, {}};
+                 {}, {}, backup};
     run.stats.frame = mFrame + 1;
     run.context.surface = work.get();
     run.context.settings = &mSettings;
@@ -556,8 +598,9 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         run.stats.timeDeposit += stage.lap();
 
         if (pending >= mSettings.bufferSize || run.queue.empty()) {
-            const std::int64_t reinitialized = std::int64_t(reinitializeLayers(*work, changed.layers, interrupter)) +
-                                               std::int64_t(reinitialize(*work, changed.deposits, interrupter));
+            const std::int64_t reinitialized =
+                std::int64_t(reinitializeLayers(*work, changed.layers, interrupter, backup)) +
+                std::int64_t(reinitialize(*work, changed.deposits, interrupter, backup));
             run.stats.reinitVoxels += reinitialized;
             unseen += reinitialized;
             changed.layers.clear();
@@ -572,6 +615,8 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
         }
         throwIfCanceled(interrupter);
     }
+    // Past the last cancel. Only what this frame wrote can be newly pruned (frames end pruned), and the
+    // backup would put such a leaf back whole (LeafBackup::restore makes its branch again).
     openvdb::tools::pruneLevelSet(work->tree());
     run.stats.timeReinit += stage.lap();
 
@@ -580,7 +625,10 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
     const double volume = levelSetVolume(*work);
     run.stats.volumeAdded = volume - mSurfaceVolume;
     mSurfaceVolume = volume;
-    mSurface = work;
+    {
+        const std::lock_guard<std::mutex> lock(*mSurfaceLock);
+        mSurface = work;
+    }
     mWind = wind;
     mFrame += 1;
     mCarry = carry;

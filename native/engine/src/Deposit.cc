@@ -126,11 +126,12 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     return plan;
 }
 
-void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan)
+void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan, LeafBackup* backup)
 {
     auto acc = surface.getAccessor();
     auto mask = changed.getAccessor();
     for (const auto& [ijk, value] : plan.writes) {
+        if (backup) backup->keep(ijk);
         acc.setValue(ijk, value);
         mask.setValueOn(ijk);
     }

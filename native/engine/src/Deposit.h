@@ -46,8 +46,10 @@ struct DepositPlan
 /// surface. Reads only, so deposits far apart are planned in parallel.
 DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
 
-/// Write a plan into phi_D, marking every written voxel in @a changed.
-void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan);
+/// Write a plan into phi_D, marking every written voxel in @a changed; each leaf is given to @a backup
+/// (if any) before it is first written.
+void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan,
+               LeafBackup* backup = nullptr);
 
 /// planDeposit() then applyPlan(); returns the volume really added (m^3).
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);

@@ -74,7 +74,7 @@ MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, cons
 }
 
 std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
-                                            Interrupter* interrupter)
+                                            Interrupter* interrupter, LeafBackup* backup)
 {
     using LeafT = openvdb::FloatTree::LeafNodeType;
     if (changed.tree().empty()) return 0;
@@ -120,6 +120,9 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
 
     // Back into phi_D, in parallel: each changed leaf is written by one task, and no leaf is added.
     openvdb::tree::LeafManager<const openvdb::MaskTree> changedLeaves(changed.tree());
+    if (backup) {  // serially: the backup is not thread-safe (the deposits kept most of these already)
+        for (std::size_t i = 0; i < changedLeaves.leafCount(); ++i) backup->keep(changedLeaves.leaf(i).origin());
+    }
     changedLeaves.foreach([&](const openvdb::MaskTree::LeafNodeType& leaf, std::size_t) {
         LeafT* target = surface.tree().probeLeaf(leaf.origin());
         const LeafT* source = local.probeConstLeaf(leaf.origin());

@@ -2,6 +2,8 @@
 // zero crossing.
 #pragma once
 
+#include "LeafBackup.h"
+
 #include "snow/Interrupter.h"
 
 #include <openvdb/openvdb.h>
@@ -81,9 +83,10 @@ public:
 
     /// Re-initialize the voxels of @a surface in @a changed (which is grown and clipped in place) with
     /// the steps given at construction; returns the number of voxels re-initialized. Throws
-    /// Cancelled, with @a surface part-way re-initialized, when @a interrupter was canceled.
+    /// Cancelled, with @a surface part-way re-initialized, when @a interrupter was canceled. Each leaf
+    /// of @a surface is given to @a backup (if any) before it is first written.
     std::size_t operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
-                           Interrupter* interrupter = nullptr);
+                           Interrupter* interrupter = nullptr, LeafBackup* backup = nullptr);
 
 private:
     openvdb::FloatGrid::Ptr mLocal;

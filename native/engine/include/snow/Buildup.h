@@ -11,8 +11,13 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 
 namespace snow {
+
+namespace _internal {
+class LeafBackup;
+}
 
 /// How a stable site turns a package into snow: the size of the region one deposit may raise, and
 /// where what it cannot hold goes.
@@ -105,15 +110,18 @@ public:
 
     /// Emit this frame's snowfall, trace every package until it deposits or is lost, apply deposits
     /// in batches of bufferSize with a masked re-initialization after each, and return the stats.
-    /// Throws Cancelled (state unchanged) when @a interrupter is canceled.
+    /// Throws Cancelled (state unchanged) when @a interrupter is canceled. Runs on phi_D itself when
+    /// nothing else holds surface() (keeping each leaf it writes, to put back on a cancel or an error),
+    /// else on a copy.
     FrameStats runFrame(Interrupter* interrupter = nullptr);
 
     const BuildupSettings& settings() const { return mSettings; }
     int frame() const { return mFrame; }
     double emissionCarry() const { return mCarry; }
     const openvdb::FloatGrid::Ptr& solid() const { return mSolid; }
-    /// phi_D after the last complete frame; never modified afterwards (each frame makes a new grid).
-    const openvdb::FloatGrid::Ptr& surface() const { return mSurface; }
+    /// phi_D after the last complete frame, never modified while the pointer returned is held (a frame
+    /// then runs on a copy). Throws Busy while a frame runs on phi_D itself in another thread.
+    openvdb::FloatGrid::Ptr surface() const;
 
     /// The wind field's state (grids wind_x, wind_y, wind_z, wind_p) to save beside the surface, so a
     /// restored run warm-starts its next wind solve exactly as the original; empty in still air.
@@ -144,6 +152,8 @@ private:
     /// A copy of the wind field, re-classified against @a surface and re-solved if that changed.
     std::shared_ptr<WindField> updatedWind(const openvdb::FloatGrid& surface, FrameStats& stats,
                                            Interrupter* interrupter = nullptr) const;
+    /// runFrame() on phi_D itself, each leaf it writes kept first in @a backup, or (null) on a copy.
+    FrameStats runFrameOn(_internal::LeafBackup* backup, Interrupter* interrupter);
 
     openvdb::FloatGrid::Ptr mSolid;
     openvdb::FloatGrid::Ptr mSurface;
@@ -156,6 +166,9 @@ private:
     /// Set while runFrame() or landingPoint() runs: a second call from another thread is refused, not
     /// interleaved (each would advance the same frame). Held by pointer so the Simulation stays movable.
     std::unique_ptr<std::atomic<bool>> mRunning = std::make_unique<std::atomic<bool>>(false);
+    /// Guards mSurface and mInPlace, so that surface() never hands out phi_D while a frame writes it.
+    std::unique_ptr<std::mutex> mSurfaceLock = std::make_unique<std::mutex>();
+    bool mInPlace = false;  ///< a frame is running on mSurface itself
 };
 
 /// Limit TBB's worker threads for all following engine calls; 0 restores the default (all cores).

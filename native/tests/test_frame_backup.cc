@@ -133,8 +133,7 @@ TEST(FrameBackup, ACancelAnywhereLeavesPhiDAsItWasAndTheFrameRunsAsIfNone)
 {
     Simulation sim = ballOnGround(), reference = ballOnGround();
     reference.runFrame();
-    const openvdb::FloatGrid* grid = sim.surface().get();  // not held: the frame runs on it
-    const auto before = sim.surface()->deepCopy();
+    const auto before = sim.surface()->deepCopy();  // sim.surface() not held: the frames run on it
     long whole = 0;  // checks in an uncanceled frame
     {
         Simulation counted = ballOnGround();
@@ -145,15 +144,15 @@ TEST(FrameBackup, ACancelAnywhereLeavesPhiDAsItWasAndTheFrameRunsAsIfNone)
     ASSERT_GT(whole, 20);
     int cancels = 0;
     for (long n = 1; n < whole; n = n * 2 + 1) {
-        CancelAt at(n);
+        CancelAt at(n, &sim);
         EXPECT_THROW(sim.runFrame(&at), Cancelled) << "cancel at check " << n;
+        EXPECT_GE(at.refused(), n - 1);  // so it ran on phi_D itself (the first check comes before)
         EXPECT_EQ(firstDifference(*sim.surface(), *before), "") << "cancel at check " << n << " of " << whole;
         EXPECT_EQ(sim.frame(), 1);
         ++cancels;
     }
     EXPECT_GE(cancels, 5);
     sim.runFrame();
-    EXPECT_EQ(sim.surface().get(), grid);  // run on phi_D itself, not on a copy
     EXPECT_EQ(firstDifference(*sim.surface(), *reference.surface()), "");
 }
 

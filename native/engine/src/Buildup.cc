@@ -40,6 +40,10 @@ using namespace _internal;
 // whole voxel, packages only a few voxels across dropped ~9% of their snow this way; at a quarter, ~2%.
 constexpr double kDefaultMinVoxels = 0.25;
 
+// phi_D up to this size is copied afresh after a frame run on it (see runFrameOn's end): Figure 10's is
+// about 5 MB, the 512^3 bunny's 107 MB.
+constexpr std::size_t kCompactedSurfaceBytes = std::size_t(64) << 20;
+
 // The share of the wind cells (and faces) whose solid classification may change before the wind is
 // solved again. Figure 12 (64^3 cells, 10 frames of 3 cm) changes 0.03-0.7% a frame and re-solved in every
 // frame; at 1% it re-solves in frames 1, 4, 6 and 8 and its wind stage takes 0.56x the time, while the mean
@@ -625,6 +629,15 @@ FrameStats Simulation::runFrameOn(LeafBackup* backup, Interrupter* interrupter)
     const double volume = levelSetVolume(*work);
     run.stats.volumeAdded = volume - mSurfaceVolume;
     mSurfaceVolume = volume;
+    if (backup) {
+        // A frame on phi_D itself leaves its new leaves wherever the allocator had room, and the next
+        // frame's reads of them are slower: Figure 10's deposits took 1.04-1.06 times as long as on a
+        // copy (10 frames, 3 pairs). A copy made now lays the tree out afresh; it costs phi_D's size again,
+        // but at the end of the frame, not beside its layers. Not for a large phi_D, where the memory
+        // matters and the copy raised the 512^3 bunny's peak by 35-50 MB.
+        backup->clear();
+        if (work->memUsage() <= kCompactedSurfaceBytes) work = work->deepCopy();
+    }
     {
         const std::lock_guard<std::mutex> lock(*mSurfaceLock);
         mSurface = work;

@@ -18,6 +18,7 @@
 #include <queue>
 #include <cmath>
 #include <cstdlib>
+#include <new>
 #include <cstring>
 #include <limits>
 #include <vector>
@@ -246,35 +247,37 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
 
     // The free voxels near the surface joined to x_s through such voxels (never through the air, so
-    // never to another surface across a gap), breadth first. A voxel is queued once (the order of
-    // first visits is what fixes the order of the sums in measure()).
-    std::vector<openvdb::Coord> frontier, near;
+    // never to another surface across a gap), breadth first. A voxel is looked at once, when first
+    // reached (the order of first visits is what fixes the order of the sums in measure()), and only
+    // those that take part are queued: the queue is the list. (Queued first and looked at when taken
+    // out, the voxels round the layer, three in four of those queued, took 12 bytes each: 48 MB for a
+    // 512^3 layer.)
+    std::vector<openvdb::Coord> near;
     std::vector<float> nearOld;
-    const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
-    for (int i = 0; i < 8; ++i) {
-        const openvdb::Coord ijk = base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1);
-        if (queueOnce(ijk)) frontier.push_back(ijk);
-    }
-    for (std::size_t next = 0; next < frontier.size(); ++next) {
-        const openvdb::Coord ijk = frontier[next];
+    auto visit = [&](const openvdb::Coord& ijk) __attribute__((always_inline)) {
+        if (!queueOnce(ijk)) return;
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
-        if (d >= widest) continue;
+        if (d >= widest) return;
         const float old = phi.getValue(ijk);
-        if (old < -depth || old > reach || objectAt(ijk)) continue;
+        if (old < -depth || old > reach || objectAt(ijk)) return;
         const openvdb::Coord l = local(ijk);
         nearBits.set(l[0], l[1], l[2]);
         near.push_back(ijk);
         nearOld.push_back(old);
+    };
+    const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
+    for (int i = 0; i < 8; ++i) visit(base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1));
+    for (std::size_t next = 0; next < near.size(); ++next) {
+        const openvdb::Coord ijk = near[next];
         for (int axis = 0; axis < 3; ++axis) {
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
                 n[axis] += side;
                 // Outside the box d >= widest: such a voxel would stop there anyway.
-                if (mBox.contains(n) && queueOnce(n)) frontier.push_back(n);
+                if (mBox.contains(n)) visit(n);
             }
         }
     }
-    std::vector<openvdb::Coord>().swap(frontier);  // a layer's memory peaks below: not kept through it
     // The feet, in parallel (each voxel's is its own; the order of mVoxels stays the flood's).
     std::vector<Foot> feet(near.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, near.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
@@ -533,8 +536,10 @@ DrapedLayer::WrittenByLines::~WrittenByLines()
 }
 
 DrapedLayer::WrittenByBlocks::WrittenByBlocks(const Box& box)
-    : mSlots(box.lo, box.dim), mValue(new float[mSlots.count()]), mFlags(mSlots.count(), 0)
+    : mSlots(box.lo, box.dim), mValue(new float[mSlots.count()]),
+      mFlags(static_cast<std::uint8_t*>(std::calloc(mSlots.count(), 1)))
 {
+    if (!mFlags) throw std::bad_alloc();
 }
 
 template<typename Store>

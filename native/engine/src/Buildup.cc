@@ -629,15 +629,12 @@ FrameStats Simulation::runFrameOn(LeafBackup* backup, Interrupter* interrupter)
     const double volume = levelSetVolume(*work);
     run.stats.volumeAdded = volume - mSurfaceVolume;
     mSurfaceVolume = volume;
-    if (backup) {
-        // A frame on phi_D itself leaves its new leaves wherever the allocator had room, and the next
-        // frame's reads of them are slower: Figure 10's deposits took 1.04-1.06 times as long as on a
-        // copy (10 frames, 3 pairs). A copy made now lays the tree out afresh; it costs phi_D's size again,
-        // but at the end of the frame, not beside its layers. Not for a large phi_D, where the memory
-        // matters and the copy raised the 512^3 bunny's peak by 35-50 MB.
-        backup->clear();
-        if (work->memUsage() <= kCompactedSurfaceBytes) work = work->deepCopy();
-    }
+    // A frame on phi_D itself leaves its new leaves wherever the allocator had room, and the next
+    // frame's reads of them are slower: Figure 10's deposits took 1.04-1.06 times as long as on a copy
+    // (10 frames, 3 pairs). A copy made now lays the tree out afresh; it costs phi_D's size again, but
+    // at the end of the frame, not beside its layers. Not for a large phi_D, where the memory matters
+    // and the copy raised the 512^3 bunny's peak by 35-50 MB. (Should it fail, phi_D is still restored.)
+    if (backup && work->memUsage() <= kCompactedSurfaceBytes) work = work->deepCopy();
     {
         const std::lock_guard<std::mutex> lock(*mSurfaceLock);
         mSurface = work;

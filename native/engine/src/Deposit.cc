@@ -103,10 +103,11 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     auto acc = surface.getConstAccessor();
     double added = 0.0;
     // Only voxels whose new value is below half a voxel change insideFraction(), and the shape's value
-    // is at least the sphere's, |w| - r: a voxel's margin past the sphere holds all of them (the same sum,
-    // bit for bit, as over the band's reach, whose other voxels add 0.0). A dry run reads an eighth of the
-    // voxels a write does on the Figure 9 sphere (r = 2.9 voxels, band 5).
-    forEachRaisedVoxel(acc, dx, surface.background(), dx, shape, [&](const openvdb::Coord&, float old, float updated) {
+    // is at least the sphere's, |w| - r: half a voxel's margin past the sphere holds all of them (the same
+    // sum, bit for bit, as over the band's reach, whose other voxels add 0.0 - 0.0: their old value is
+    // above the new). On the Figure 9 sphere (r = 2.9 voxels, band 5) a dry run visits about a twelfth of
+    // the voxels a write does, and 0.7 times those a whole voxel's margin visited.
+    forEachRaisedVoxel(acc, dx, surface.background(), 0.5 * dx, shape, [&](const openvdb::Coord&, float old, float updated) {
         added += insideFraction(updated, dx) - insideFraction(old, dx);
     });
     return added * dx * dx * dx;

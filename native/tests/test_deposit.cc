@@ -272,7 +272,7 @@ TEST(Deposit, BoxBitsDilationMatchesTheBruteForceBox)
         for (const auto& s : seeds) bits.set(s[0], s[1], s[2]);
         std::vector<std::uint8_t> got(std::size_t(nx) * ny * nz, 0);
         std::atomic<int> count{0};
-        bits.dilated(reach).forEachSet([&](int x, int y, int z) {
+        bits.dilated(reach).forEachSet([] { return 0; }, [&](int&, int x, int y, int z) {
             ASSERT_TRUE(x >= 0 && x < nx && y >= 0 && y < ny && z >= 0 && z < nz);
             got[(std::size_t(x) * ny + y) * nz + z] = 1;
             ++count;

@@ -32,16 +32,19 @@ public:
         return out.dilatedAlong(reach, /*alongX=*/true);
     }
 
-    /// body(x, y, z) for every voxel set, z fastest; in parallel over x slabs (each slab in order).
-    template<typename Body>
-    void forEachSet(Body&& body) const
+    /// body(local, x, y, z) for every voxel set, z fastest; in parallel over x slabs (each slab in
+    /// order), each task with its own local = makeLocal() (accessors, say: a thread-specific lookup per
+    /// voxel cost a draped layer 2.7% of its time).
+    template<typename MakeLocal, typename Body>
+    void forEachSet(MakeLocal&& makeLocal, Body&& body) const
     {
         tbb::parallel_for(tbb::blocked_range<int>(0, mNx, 1), [&](const tbb::blocked_range<int>& r) {
+            auto local = makeLocal();
             for (int x = r.begin(); x != r.end(); ++x) {
                 for (int y = 0; y < mNy; ++y) {
                     for (int w = 0; w < mWords; ++w) {
                         for (std::uint64_t bits = mBits[word(x, y, w)]; bits; bits &= bits - 1) {
-                            body(x, y, w * 64 + __builtin_ctzll(bits));
+                            body(local, x, y, w * 64 + __builtin_ctzll(bits));
                         }
                     }
                 }

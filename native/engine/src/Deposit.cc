@@ -297,10 +297,9 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // so the sums over mVoxels come out as they did.
     struct Under { openvdb::Coord ijk; float old; Foot foot; };
     tbb::enumerable_thread_specific<std::vector<Under>> found;
-    tbb::enumerable_thread_specific<std::pair<decltype(mPhi.reader(surface)), decltype(mObjects.reader(solid))>> readers(
-        [&] { return std::make_pair(mPhi.reader(surface), mObjects.reader(solid)); });
-    candidates.forEachSet([&](int x, int y, int z) {
-        auto& [phiAcc, obj] = readers.local();
+    auto readers = [&] { return std::make_pair(mPhi.reader(surface), mObjects.reader(solid)); };
+    candidates.forEachSet(readers, [&](auto& task, int x, int y, int z) {
+        auto& [phiAcc, obj] = task;
         auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
         const openvdb::Coord ijk = mBox.lo.offsetBy(x, y, z);
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();

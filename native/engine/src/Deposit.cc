@@ -481,11 +481,13 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
 }
 
 template<typename Body>
-void DrapedLayer::forEachLowered(double radius, double alpha, double height, Body&& body) const
+void DrapedLayer::forEachLowered(std::size_t begin, std::size_t end, double radius, double alpha, double height,
+                                 Body&& body) const
 {
     const ShapeFunction unit{radius, 1.0, alpha};
     height = std::min(height, mMaxHeight);  // taperAtRims() leaves rim values past it inexact
-    for (const Voxel& v : mVoxels) {
+    for (std::size_t i = begin; i != end; ++i) {
+        const Voxel& v = mVoxels[i];
         if (double(v.distance) >= radius) continue;
         const double lowered = double(v.old) - std::min({height, double(v.stable) * radius, double(v.rim)}) * unit(v.distance);
         if (lowered < double(v.old)) body(v, float(std::max(lowered, -double(mBand))));
@@ -494,10 +496,23 @@ void DrapedLayer::forEachLowered(double radius, double alpha, double height, Bod
 
 double DrapedLayer::measure(double radius, double alpha, double height) const
 {
-    double added = 0.0;
-    forEachLowered(radius, alpha, height, [&](const Voxel& v, float updated) {
-        added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+    // In parallel by fixed chunks of the voxels, their sums added in order: the same sum on any number
+    // of threads (and, for a layer of one chunk, the serial sum). Serial, a layer's two or three
+    // measures took a tenth of its time on one thread while the other waited.
+    const std::size_t chunks = (mVoxels.size() + kMeasureChunk - 1) / kMeasureChunk;
+    std::vector<double> partial(chunks, 0.0);
+    tbb::this_task_arena::isolate([&] {  // no other layer on this thread meanwhile (taperAtRims' scratch)
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t c = r.begin(); c != r.end(); ++c) {
+                const std::size_t end = std::min(mVoxels.size(), (c + 1) * kMeasureChunk);
+                forEachLowered(c * kMeasureChunk, end, radius, alpha, height, [&](const Voxel& v, float updated) {
+                    partial[c] += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+                });
+            }
+        });
     });
+    double added = 0.0;
+    for (const double sum : partial) added += sum;
     return added * mDx * mDx * mDx;
 }
 
@@ -644,10 +659,10 @@ DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) co
 {
     DepositPlan plan;
     std::size_t lowered = 0;  // counted first: sized exactly, a plan's writes wait for their wave
-    forEachLowered(radius, alpha, height, [&](const Voxel&, float) { ++lowered; });
+    forEachLowered(0, mVoxels.size(), radius, alpha, height, [&](const Voxel&, float) { ++lowered; });
     plan.writes.reserve(lowered);
     Store written(mBox);
-    forEachLowered(radius, alpha, height, [&](const Voxel& v, float updated) {
+    forEachLowered(0, mVoxels.size(), radius, alpha, height, [&](const Voxel& v, float updated) {
         plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
         plan.writes.emplace_back(v.ijk, updated);
         const std::size_t s = written.slot(v.ijk);

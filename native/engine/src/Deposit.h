@@ -265,7 +265,12 @@ private:
     /// @a rims; sets each voxel's rim.
     template<typename Cells>
     void taperWith(Cells& cells, const std::vector<openvdb::Coord>& rims, const std::vector<openvdb::Coord>& seeds);
-    template<typename Body> void forEachLowered(double radius, double alpha, double height, Body&& body) const;
+    /// body(voxel, new value) for each of mVoxels[begin, end) the layer lowers, in order.
+    template<typename Body>
+    void forEachLowered(std::size_t begin, std::size_t end, double radius, double alpha, double height, Body&& body) const;
+    /// measure() sums the voxels by chunks of this many, in parallel (its sums are the same on any number
+    /// of threads): a Figure 10 layer holds 39,000 voxels on average, a Figure 9 layer 3,500.
+    static constexpr std::size_t kMeasureChunk = 4096;
     template<typename Store> DepositPlan planWith(double radius, double alpha, double height) const;
     template<typename Store> void marchAirAbove(DepositPlan& plan, Store& written) const;
 

@@ -505,9 +505,11 @@ double DrapedLayer::measure(double radius, double alpha, double height) const
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
             for (std::size_t c = r.begin(); c != r.end(); ++c) {
                 const std::size_t end = std::min(mVoxels.size(), (c + 1) * kMeasureChunk);
+                double sum = 0.0;  // summed here, stored once: neighbouring chunks share a cache line
                 forEachLowered(c * kMeasureChunk, end, radius, alpha, height, [&](const Voxel& v, float updated) {
-                    partial[c] += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+                    sum += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
                 });
+                partial[c] = sum;
             }
         });
     });

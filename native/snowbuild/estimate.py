@@ -39,8 +39,9 @@ __all__ = ["BakeEstimate", "DEFAULT_BUDGET", "estimate_bake", "probe_scale"]
 PROBE_VOXELS = 250_000  # voxels of the probe's level set: about 0.1 s of scan conversion here
 COARSE_PROBE = 8.0  # the second probe's voxel size, in probe voxels: 1/64 of its voxels
 PROBE_PACKAGES = 128  # packages of the probe frame: one batch of the default size
-# Grids alive at once during a frame: phi_S, phi_D, the frame's working copy of phi_D, and the snow
-# layer (phi_D - phi_S) made to write the frame; the re-initialization masks are small beside them.
+# Grids alive at once during a frame: phi_S, phi_D, the frame's working copy of phi_D (or, when it runs on
+# phi_D itself, the backup of the leaves it writes: no more than phi_D), and the snow layer (phi_D - phi_S)
+# made to write the frame; the re-initialization masks are small beside them.
 FRAME_GRIDS = 4
 DEFAULT_BUDGET = 8 << 30  # the scan conversion's default memory budget (snowbuild.scan_convert)
 COLLISION_BUDGET = 8 << 30  # the engine's for the coarse collision field (Simulation::kCollisionBudgetBytes)

@@ -285,25 +285,32 @@ def test_one_simulation_refuses_a_second_thread():
     # Either the second call was refused, or (rarely) the first had finished before it began.
     assert sim.frame == 2 - len(errors)
     assert all("already running a frame in another thread" in e for e in errors)
+    assert refused_mid_frame(sim, sim.run_frame, "already running a frame") >= 1
+
+
+def refused_mid_frame(sim, call, message, tries=5):
+    """How many of ``tries`` calls of ``call``, each made 2 ms into a frame of ``sim`` running in another
+    thread, raised a RuntimeError (whose text must hold ``message``): over several, the overlap is certain
+    at least once."""
     refused = 0
-    for _ in range(5):  # make the overlap certain at least once: start the second call mid-frame
+    for _ in range(tries):
         started = threading.Event()
 
-        def slow_frame():
+        def frame():
             started.set()
             sim.run_frame()
 
-        t = threading.Thread(target=slow_frame)
+        t = threading.Thread(target=frame)
         t.start()
         started.wait()
         time.sleep(0.002)
         try:
-            sim.run_frame()
+            call()
         except RuntimeError as error:
-            assert "already running a frame" in str(error)
+            assert message in str(error)
             refused += 1
         t.join()
-    assert refused >= 1
+    return refused
 
 
 def test_the_surface_is_refused_while_a_frame_writes_it_and_a_held_one_never_changes():
@@ -319,25 +326,8 @@ def test_the_surface_is_refused_while_a_frame_writes_it_and_a_held_one_never_cha
     sim.run_frame()
     assert np.array_equal(held.sample(pts), before) and not np.array_equal(sim.surface.sample(pts), before)
     del held
-    refused = 0
-    for _ in range(5):
-        started = threading.Event()
-
-        def frame():
-            started.set()
-            sim.run_frame()
-
-        t = threading.Thread(target=frame)
-        t.start()
-        started.wait()
-        time.sleep(0.002)
-        try:
-            sim.snow_layer()
-        except RuntimeError as error:
-            assert "being written by a frame running in another thread" in str(error)
-            refused += 1
-        t.join()
-    assert refused >= 1 and sim.frame == 6
+    assert refused_mid_frame(sim, sim.snow_layer, "being written by a frame running in another thread") >= 1
+    assert sim.frame == 6
     assert sim.surface.active_voxel_count > 0
 
 

@@ -652,6 +652,7 @@ class Bake:
                                         f"cache and bake again")
                 sim = _core.Simulation.restore(grids["solid"], grids["surface"], settings, k, carry, wind,
                                                no_stick=self._no_stick())
+                del grids  # the simulation's own now: held here too, the next frame would run on a copy
                 self._emit("resume", k, last, message=f"resuming after frame {k} in {self.directory}")
             else:
                 frame = 0

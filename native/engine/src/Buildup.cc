@@ -471,13 +471,7 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
 {
     const _internal::RunningCall running(*mRunning, "runFrame()");
     throwIfCanceled(interrupter, 0);
-    std::unique_ptr<LeafBackup> backup;
-    {
-        const std::lock_guard<std::mutex> lock(*mSurfaceLock);
-        mInPlace = mSurface.use_count() == 1;
-        if (mInPlace) backup = std::make_unique<LeafBackup>(mSurface->tree());
-    }
-    struct InPlaceEnds  // on every way out, after a restore
+    struct InPlaceEnds  // on every way out, after a restore (made first: the backup's allocation can throw)
     {
         Simulation& sim;
         ~InPlaceEnds()
@@ -486,6 +480,12 @@ FrameStats Simulation::runFrame(Interrupter* interrupter)
             sim.mInPlace = false;
         }
     } ends{*this};
+    std::unique_ptr<LeafBackup> backup;
+    {
+        const std::lock_guard<std::mutex> lock(*mSurfaceLock);
+        mInPlace = mSurface.use_count() == 1;
+        if (mInPlace) backup = std::make_unique<LeafBackup>(mSurface->tree());
+    }
     try {
         return runFrameOn(backup.get(), interrupter);
     } catch (...) {

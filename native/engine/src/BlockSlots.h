@@ -5,6 +5,9 @@
 #include <openvdb/openvdb.h>
 
 #include <cstddef>
+#include <cstdlib>
+#include <memory>
+#include <new>
 
 namespace snow::_internal {
 
@@ -31,5 +34,21 @@ struct BlockSlots
     }
     openvdb::Coord blockLo, blockDim;
 };
+
+/// Scratch of @a n zeroed Ts from std::calloc: a large one is fresh zero pages, so only the pages of
+/// the blocks a search reaches are ever touched (zeroed by hand, every page of it was written first).
+struct CallocFree
+{
+    void operator()(void* p) const { std::free(p); }
+};
+template<typename T>
+using CallocArray = std::unique_ptr<T[], CallocFree>;
+template<typename T>
+CallocArray<T> callocArray(std::size_t n)
+{
+    CallocArray<T> a(static_cast<T*>(std::calloc(n, sizeof(T))));
+    if (!a) throw std::bad_alloc();
+    return a;
+}
 
 } // namespace snow::_internal

@@ -18,7 +18,6 @@
 #include <queue>
 #include <cmath>
 #include <cstdlib>
-#include <new>
 #include <cstring>
 #include <limits>
 #include <vector>
@@ -553,10 +552,8 @@ DrapedLayer::WrittenByLines::~WrittenByLines()
 }
 
 DrapedLayer::WrittenByBlocks::WrittenByBlocks(const Box& box)
-    : mSlots(box.lo, box.dim), mValue(new float[mSlots.count()]),
-      mFlags(static_cast<std::uint8_t*>(std::calloc(mSlots.count(), 1)))
+    : mSlots(box.lo, box.dim), mValue(new float[mSlots.count()]), mFlags(callocArray<std::uint8_t>(mSlots.count()))
 {
-    if (!mFlags) throw std::bad_alloc();
 }
 
 template<typename Store>

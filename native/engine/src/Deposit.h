@@ -13,7 +13,6 @@
 #include <openvdb/openvdb.h>
 
 #include <cstdint>
-#include <cstdlib>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -233,12 +232,11 @@ private:
         std::uint8_t& flags(std::size_t slot) { return mFlags.get()[slot]; }
 
     private:
-        struct Free { void operator()(void* p) const { std::free(p); } };
         BlockSlots mSlots;
         std::unique_ptr<float[]> mValue;
-        /// calloc'ed, so only the pages of the blocks the march reaches are ever touched: zeroed as a
-        /// vector, a 512^3 layer's 34-39 MB of flags were all written before the march began.
-        std::unique_ptr<std::uint8_t[], Free> mFlags;
+        /// calloc'ed: zeroed as a vector, a 512^3 layer's 34-39 MB of flags were all written before the
+        /// march began.
+        CallocArray<std::uint8_t> mFlags;
     };
     /// Boxes of more voxels than this keep their scratch by blocks (ScratchLayout::BySize): 16 MB of
     /// march values, 32 MB of taper cells. By lines, a box's scratch is dense: at 16 million voxels (the

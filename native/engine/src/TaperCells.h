@@ -79,8 +79,7 @@ class TaperCellsByBlocks
 public:
     TaperCellsByBlocks(const openvdb::Coord& lo, const openvdb::Coord& dim) : mSlots(lo, dim)
     {
-        mCells.reset(static_cast<TaperCell*>(std::calloc(mSlots.count(), sizeof(TaperCell))));
-        if (!mCells) throw std::bad_alloc();
+        mCells = callocArray<TaperCell>(mSlots.count());
         mNodes.assign((mSlots.count() + 63) / 64, 0);
     }
     std::size_t slot(const openvdb::Coord& ijk) const { return mSlots.slot(ijk); }
@@ -108,16 +107,14 @@ public:
     TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
     std::uint8_t* queued()
     {
-        mQueued.reset(static_cast<std::uint8_t*>(std::calloc(mSlots.count(), 1)));
-        if (!mQueued) throw std::bad_alloc();
+        mQueued = callocArray<std::uint8_t>(mSlots.count());
         return mQueued.get();
     }
 
 private:
-    struct Free { void operator()(void* p) const { std::free(p); } };
     BlockSlots mSlots;
-    std::unique_ptr<TaperCell[], Free> mCells;
-    std::unique_ptr<std::uint8_t[], Free> mQueued;
+    CallocArray<TaperCell> mCells;
+    CallocArray<std::uint8_t> mQueued;
     std::vector<std::uint64_t> mNodes;
 };
 

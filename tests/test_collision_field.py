@@ -50,7 +50,12 @@ def test_the_collision_field_keeps_the_shelter_and_the_open_ground(slabs):
     # Open ground: the same depth within 8% (the two runs' packages take other ways after the first
     # contacts, which the coarse field places within a quarter voxel of the wide band's).
     assert narrow["depth_open"] == pytest.approx(wide["depth_open"], rel=0.08)
-    assert narrow["volume_added"] == pytest.approx(wide["volume_added"], rel=0.03)
+    # What each kept of what fell, within six packages (of about 150): the runs' packages take other
+    # ways after the first contacts, and the patch follows the snow's footprint, so the two need not
+    # even emit the same number of packages (150 and 160 once).
+    package = 4.0 / 3.0 * math.pi * (K * DX) ** 3
+    kept = {name: run["volume_added"] / run["volume_emitted"] for name, run in slabs.items()}
+    assert abs(kept["narrow"] - kept["wide"]) <= 6 * package / wide["volume_emitted"]
     assert narrow["lost"] <= wide["lost"] + 3
 
 

@@ -23,6 +23,10 @@ constexpr int kMaxEntrainments = 8;
 // the full-size test at every point it can reach and used to slide there until it ran out of steps.
 constexpr int kShrinkAfterFailures = 4;
 
+/// DepositDomain::Hold: a slide whose step comes back within this many voxels of where it started makes
+/// no headway: the package is pinned there.
+constexpr double kPinnedSlide = 0.25;
+
 /// A unit vector perpendicular to @a n.
 Vec3d anyPerpendicular(const Vec3d& n)
 {
@@ -258,6 +262,21 @@ bool chooseDepositSite(const Package& p, const Vec3d& x, const Vec3d& n, const V
     return false;
 }
 
+/// DepositDomain::Hold: a site resting on the surface at @a x (as findHoldSite's where the centre barely
+/// moves in), oriented by @a axis, for a domain of @a radius; the rule sets where its remainder goes.
+DepositSite restingSite(const Vec3d& x, const Vec3d& axis, double theta, double radius, double dx)
+{
+    DepositSite site;
+    site.surfacePoint = x;
+    site.centre = x;
+    site.normal = axis;
+    site.lowest = x;
+    site.angle = theta;
+    site.radius = radius;
+    site.floor = kHoldFloor * dx;
+    return site;
+}
+
 /// Whether the wind carries a package at surface point @a x (normal @a n, slope @a theta degrees) off
 /// the face, and to where (@a carried: a package radius and a voxel out, through free space).
 ///
@@ -298,6 +317,7 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
     int failedTests = 0;  // consecutive stable points without room for a deposit
     int entrained = 0;    // times the wind carried it off a steep face
     Vec3d heading(0.0);   // where it last slid on level ground (downhill)
+    struct { Vec3d from{0.0}; int step = -2; } lastSlide;  // the last slide along the surface: whence, at which step
     auto finish = [&](TraceOutcome::End end) {
         outcome.end = end;
         outcome.crossings = audit.crossings();
@@ -377,6 +397,19 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
         const Vec3d step = downhill(n, heading, random) * dx;
         Vec3d on = x, normal = n;
         if (stepOnSurface(probe, on, normal, step, dx)) {
+            const bool back = (on - x).length() < kPinnedSlide * dx ||
+                              (lastSlide.step == p.steps - 1 && (on - lastSlide.from).length() < kPinnedSlide * dx);
+            if (hold && holds && back) {
+                // Pinned: the step downhill comes back where it or the slide before it started (a crease
+                // where the surface turns up ahead, on a rim too thin for any domain), and it would slide
+                // on the spot until it ran out of steps, lost: on the Figure 10 bunny's ear and the Figure
+                // 11 armadillo packages did 2,500-5,000 such steps in five of the 50 frames, up to 40% of
+                // such a frame's time. It rests there instead, as a stable site with no room for a
+                // tangent-plane deposit: the rule drapes it over the surface (DepositRule.cc).
+                outcome.site = restingSite(x, axis, theta, kHoldDomain * r, dx);
+                return finish(TraceOutcome::End::Deposit);
+            }
+            lastSlide = {x, p.steps};
             p.position = on;
         } else if (probe.value(x + step) >= 0.0 && segmentIsFree(probe, x, x + step, dx)) {
             p.position = x + step;

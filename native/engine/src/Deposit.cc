@@ -43,9 +43,11 @@ inline double shapeDistance(const openvdb::Vec3d& w, double sphere, const Deposi
 }
 
 /// Visit every voxel within @a margin of the deposit's sphere whose value the union with @a shape
-/// lowers: body(ijk, old, new), the new value no lower than -@a band.
+/// lowers, but those whose value is @a deepest or less: body(ijk, old, new), the new value no lower than
+/// -@a band.
 template<typename AccessorT, typename Body>
-void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, const DepositShape& shape, Body&& body)
+void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, double deepest, const DepositShape& shape,
+                        Body&& body)
 {
     const double reach = shape.profile.r + margin;
     const openvdb::Vec3d c = shape.centre;
@@ -59,6 +61,7 @@ void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, co
                 const double d2 = w.lengthSqr();
                 if (d2 > reach * reach) continue;
                 const float old = acc.getValue(ijk);
+                if (double(old) <= deepest) continue;
                 // The shape's distance is at least the sphere's: most voxels are rejected on that alone.
                 const double sphere = std::sqrt(d2) - shape.profile.r;
                 if (sphere >= double(old)) continue;
@@ -105,8 +108,10 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     // is at least the sphere's, |w| - r: half a voxel's margin past the sphere holds all of them (the same
     // sum, bit for bit, as over the band's reach, whose other voxels add 0.0 - 0.0: their old value is
     // above the new). On the Figure 9 sphere (r = 2.9 voxels, band 5) a dry run visits about a twelfth of
-    // the voxels a write does, and 0.7 times those a whole voxel's margin visited.
-    forEachRaisedVoxel(acc, dx, surface.background(), 0.5 * dx, shape, [&](const openvdb::Coord&, float old, float updated) {
+    // the voxels a write does, and 0.7 times those a whole voxel's margin visited. Nor do the voxels half a
+    // voxel or more inside, lowered or not (1.0 - 1.0): left out before their shape is computed, they
+    // were half the sphere's voxels and most of a dry run's time.
+    forEachRaisedVoxel(acc, dx, surface.background(), 0.5 * dx, -0.5 * dx, shape, [&](const openvdb::Coord&, float old, float updated) {
         added += insideFraction(updated, dx) - insideFraction(old, dx);
     });
     return added * dx * dx * dx;
@@ -118,7 +123,7 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     auto acc = surface.getConstAccessor();
     DepositPlan plan;
     // The new surface lies within r; its band within r + band.
-    forEachRaisedVoxel(acc, dx, surface.background(), surface.background(), shape,
+    forEachRaisedVoxel(acc, dx, surface.background(), surface.background(), -std::numeric_limits<double>::infinity(), shape,
                        [&](const openvdb::Coord& ijk, float old, float updated) {
         plan.added += insideFraction(updated, dx) - insideFraction(old, dx);
         plan.writes.emplace_back(ijk, updated);

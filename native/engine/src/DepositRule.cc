@@ -4,7 +4,11 @@
 
 #include "snow/ShapeFunction.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <vector>
 
@@ -108,13 +112,62 @@ struct HeldShape
     double volume = -1.0;  ///< < 0: not measured
 };
 
+/// A wider Hold domain's site and what its stable shape holds (found: its rim goes inside phi_D).
+struct Wider
+{
+    bool found = false;
+    DepositSite site;
+    double full = 0.0;  ///< m^3, at the stable height
+};
+
+/// holdDeposit()'s wider domains from the tracer's @a first, 1.25 times wider each up to kHoldMaxDomain,
+/// each with its site (findHoldSite) and, where found, the volume of its shape at @a stableHeight (a
+/// dry run), in parallel: the search takes them narrowest first and stops at the first without a site
+/// or holding more than the package, so a wider one is measured only while no narrower one is known to
+/// stop it (and may be measured in vain, never read). Each reads only phi_D and seeds its own stream,
+/// so the search comes out as one by one. One by one, on the Figure 10 bunny (where nearly every
+/// domain holds almost nothing, so all four are measured) they kept one thread busy while the other
+/// waited.
+template<typename StableHeight>
+std::vector<Wider> measureWider(const DepositRun& run, const Package& p, const DepositSite& first, StableHeight&& stableHeight)
+{
+    std::vector<double> radii;
+    const double widest = kHoldMaxDomain * p.radius();
+    if (first.radius >= kHoldDomain * p.radius() - 1e-12) {  // a domain the tracer had to shrink is not widened
+        for (double radius = first.radius; radius < widest;) radii.push_back(radius = std::min(radius * 1.25, widest));
+    }
+    std::vector<Wider> wider(radii.size());
+    std::atomic<std::size_t> stops{radii.size()};  // the narrowest known to stop the search
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, radii.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+            if (k > stops.load(std::memory_order_relaxed)) continue;
+            SurfaceProbe probe(run.surface, run.context.coarse);
+            Random random(mixSeed(p.id, 0x5EEDull));
+            Wider& w = wider[k];
+            w.found = findHoldSite(first.surfacePoint, first.normal, radii[k], run.context.voxelSize, probe, random, w.site);
+            if (w.found) {
+                w.site.angle = first.angle;
+                DepositShape shape = shapeAt(run, w.site, w.site.radius);
+                shape.profile.h = stableHeight(radii[k]);
+                w.full = measureDeposit(run.surface, shape);
+            }
+            if (!w.found || w.full > p.volume) {
+                std::size_t known = stops.load(std::memory_order_relaxed);
+                while (k < known && !stops.compare_exchange_weak(known, k, std::memory_order_relaxed)) {
+                }
+            }
+        }
+    });
+    return wider;
+}
+
 /// DepositDomain::Hold: the deposit at @a site that holds the package, measured on phi_D (dry runs): the
 /// tracer's domain, else the first wider one (up to kHoldMaxDomain, its rim still inside phi_D) whose
 /// stable shape holds more than the package, with its height fitted to hold exactly the package (a low
 /// mound reads as a layer). What the widest stable shape cannot hold is the remainder.
 HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site)
 {
-    const double target = p.volume, tolerance = run.minVolume, dx = run.context.voxelSize;
+    const double target = p.volume, tolerance = run.minVolume;
     const DepositSite first = site;
     auto shapeFor = [&](const DepositSite& s, double height) {
         DepositShape shape = shapeAt(run, s, s.radius);
@@ -133,22 +186,16 @@ HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site
                                                   0.0, 0.0, hs, full, target, tolerance))};
     };
     if (full0 > target) return fitHeight(first, full0);  // the tracer's domain holds it
-    const double widest = kHoldMaxDomain * p.radius();
-    SurfaceProbe probe(run.surface, run.context.coarse);
+    const std::vector<Wider> wider = measureWider(run, p, first, [&](double radius) { return stableHeight(radius); });
     DepositSite fits = first;  // of the domains that hold less than the package, the one holding most
     double most = full0;
-    for (double radius = first.radius; first.radius >= kHoldDomain * p.radius() - 1e-12 && radius < widest;) {
-        radius = std::min(radius * 1.25, widest);
-        DepositSite s;
-        Random random(mixSeed(p.id, 0x5EEDull));
-        if (!findHoldSite(first.surfacePoint, first.normal, radius, dx, probe, random, s)) break;
-        s.angle = first.angle;
-        const double full = measureDeposit(run.surface, shapeFor(s, stableHeight(radius)));
-        if (full > target) {
-            site = s;
-            return fitHeight(s, full);
+    for (const Wider& w : wider) {  // in order, narrowest first: the first that holds more than the package
+        if (!w.found) break;
+        if (w.full > target) {
+            site = w.site;
+            return fitHeight(w.site, w.full);
         }
-        if (full > most) fits = s, most = full;
+        if (w.full > most) fits = w.site, most = w.full;
     }
     site = fits;  // the widest stable shape holds less than the package: the rest goes on
     return HeldShape{shapeFor(fits, stableHeight(fits.radius)), most};

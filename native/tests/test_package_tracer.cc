@@ -65,10 +65,11 @@ TEST(PackageTracer, HoldRestsAPackagePinnedInAKinkOfANarrowRidge)
     c.domain.lo = openvdb::Vec3d(-1.0, -1.0, -1.0);
     c.domain.hi = openvdb::Vec3d(1.0, 1.0, 0.0);
     const double x0 = 2.0 * dx;
-    auto trace = [&](DepositDomain rule, int& steps) {
+    auto trace = [&](DepositDomain rule, int& steps, int stalls = 0) {
         s.depositDomain = rule;
         _internal::SurfaceProbe probe(*solid);
         _internal::Package p;
+        p.stalls = stalls;
         p.position = openvdb::Vec3d(x0, 0.0, 0.3 + x0 * std::tan(slope * M_PI / 180.0) + r + 0.5 * dx);
         p.volume = 4.0 / 3.0 * M_PI * r * r * r;
         p.id = 1;
@@ -85,6 +86,10 @@ TEST(PackageTracer, HoldRestsAPackagePinnedInAKinkOfANarrowRidge)
     EXPECT_NEAR(o.site.surfacePoint.z(), 0.3, 1.5 * dx);
     EXPECT_EQ(o.site.centre, o.site.surfacePoint);  // resting
     EXPECT_GT(o.skipped, 0);                        // no domain fitted on the way down
+    // A chain whose deposits held almost nothing twice already is stuck there: it ends at once.
+    const _internal::TraceOutcome stuck = trace(DepositDomain::Hold, steps, _internal::kHoldInwardStalls);
+    EXPECT_EQ(int(stuck.end), int(_internal::TraceOutcome::End::OutOfSteps));
+    EXPECT_LT(steps, 20);
     // The paper's rule is left as it was: no resting (the package slides to and fro, then off the side).
     const _internal::TraceOutcome literal = trace(DepositDomain::PackageSphere, steps);
     EXPECT_NE(int(literal.end), int(_internal::TraceOutcome::End::Deposit)) << "after " << steps << " steps";

@@ -405,7 +405,10 @@ TraceOutcome tracePackage(Package& p, const TraceContext& c, SurfaceProbe& probe
                 // on the spot until it ran out of steps, lost: on the Figure 10 bunny's ear and the Figure
                 // 11 armadillo packages did 2,500-5,000 such steps in five of the 50 frames, up to 40% of
                 // such a frame's time. It rests there instead, as a stable site with no room for a
-                // tangent-plane deposit: the rule drapes it over the surface (DepositRule.cc).
+                // tangent-plane deposit: the rule drapes it over the surface (DepositRule.cc). A chain
+                // whose deposits held almost nothing kHoldInwardStalls times already would only rest
+                // there again and again, a layer each time: it is stuck, and ends at once.
+                if (p.stalls >= kHoldInwardStalls) break;
                 outcome.site = restingSite(x, axis, theta, kHoldDomain * r, dx);
                 return finish(TraceOutcome::End::Deposit);
             }

@@ -121,15 +121,15 @@ struct Wider
 };
 
 /// holdDeposit()'s wider domains from the tracer's @a first, 1.25 times wider each up to kHoldMaxDomain,
-/// each with its site (findHoldSite) and, where found, the volume of its shape at @a stableHeight (a
-/// dry run), in parallel: the search takes them narrowest first and stops at the first without a site
+/// each with its site (findHoldSite) and, where found, @a fullAt(site), the volume its stable shape
+/// holds (a dry run), in parallel: the search takes them narrowest first and stops at the first without a site
 /// or holding more than the package, so a wider one is measured only while no narrower one is known to
 /// stop it (and may be measured in vain, never read). Each reads only phi_D and seeds its own stream,
 /// so the search comes out as one by one. One by one, on the Figure 10 bunny (where nearly every
 /// domain holds almost nothing, so all four are measured) they kept one thread busy while the other
 /// waited.
-template<typename StableHeight>
-std::vector<Wider> measureWider(const DepositRun& run, const Package& p, const DepositSite& first, StableHeight&& stableHeight)
+template<typename FullAt>
+std::vector<Wider> measureWider(const DepositRun& run, const Package& p, const DepositSite& first, FullAt&& fullAt)
 {
     std::vector<double> radii;
     const double widest = kHoldMaxDomain * p.radius();
@@ -147,9 +147,7 @@ std::vector<Wider> measureWider(const DepositRun& run, const Package& p, const D
             w.found = findHoldSite(first.surfacePoint, first.normal, radii[k], run.context.voxelSize, probe, random, w.site);
             if (w.found) {
                 w.site.angle = first.angle;
-                DepositShape shape = shapeAt(run, w.site, w.site.radius);
-                shape.profile.h = stableHeight(radii[k]);
-                w.full = measureDeposit(run.surface, shape);
+                w.full = fullAt(w.site);
             }
             if (!w.found || w.full > p.volume) {
                 std::size_t known = stops.load(std::memory_order_relaxed);
@@ -186,7 +184,9 @@ HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site
                                                   0.0, 0.0, hs, full, target, tolerance))};
     };
     if (full0 > target) return fitHeight(first, full0);  // the tracer's domain holds it
-    const std::vector<Wider> wider = measureWider(run, p, first, [&](double radius) { return stableHeight(radius); });
+    const std::vector<Wider> wider = measureWider(run, p, first, [&](const DepositSite& s) {
+        return measureDeposit(run.surface, shapeFor(s, stableHeight(s.radius)));
+    });
     DepositSite fits = first;  // of the domains that hold less than the package, the one holding most
     double most = full0;
     for (const Wider& w : wider) {  // in order, narrowest first: the first that holds more than the package

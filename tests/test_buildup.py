@@ -219,6 +219,28 @@ def test_same_seed_same_snow_on_one_and_two_threads():
     assert np.array_equal(results[0].sample(pts), results[1].sample(pts))
 
 
+def test_deposits_planned_side_by_side_give_the_snow_of_one_by_one():
+    # On a sphere, layers and wider domains read past the region a deposit is expected to use, so some
+    # plans made beside earlier ones read what those wrote and are made again. One thread plans one
+    # deposit at a time; two and four plan up to 4 and 8 side by side.
+    v, t, q = uv_sphere(radius=1.0, rings=64, segments=128)
+    surfaces, replanned = [], []
+    for threads in (1, 2, 4):
+        snowbuild.set_thread_count(threads)
+        try:
+            sim = make_sim([snowbuild.Mesh("sphere", v, t, q)], 2.0 / 128, radius=0.05, snowfall=0.02, seed=1)
+            replanned.append(sum(sim.run_frame()["replanned"] for _ in range(6)))
+        finally:
+            snowbuild.set_thread_count(0)
+        surfaces.append(sim.surface)
+    print("replanned on 1 / 2 / 4 threads:", replanned)
+    assert replanned[0] == 0 and replanned[2] > 0
+    pts = np.random.default_rng(2).uniform([-1.2, -1.2, -1.2], [1.2, 1.2, 1.3], size=(20000, 3))
+    for other in surfaces[1:]:
+        assert other.active_voxel_count == surfaces[0].active_voxel_count
+        assert np.array_equal(other.sample(pts), surfaces[0].sample(pts))
+
+
 def test_save_and_restore_continues_exactly(tmp_path):
     def fresh():
         return make_sim([ground_slab(0.5)], 0.025, radius=0.05, snowfall=0.03, seed=5)

@@ -213,6 +213,7 @@ py::dict statsToDict(const snow::FrameStats& s)
     d["entrained"] = s.entrained;
     d["slid"] = s.slid;
     d["skipped"] = s.skipped;
+    d["replanned"] = s.replanned;
     d["lost"] = s.lost;
     d["stuck"] = s.stuck;
     d["remainders"] = s.remainders;

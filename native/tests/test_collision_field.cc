@@ -151,3 +151,37 @@ TEST(CollisionField, SnowItHasNotSeenCannotLetAPackageThrough)
     EXPECT_GT(above, 0.0);  // outside the snow, within the fine band round it
     EXPECT_LT(above, field->trust());
 }
+
+TEST(CollisionField, AProbeRecordsEveryFineVoxelItReads)
+{
+    // A deposit's plan is kept only if nothing it read was written since (Buildup.cc): the probe's record
+    // must hold every voxel of phi_D its queries read, those made from past the band included.
+    const auto fine = ball(kFineBandVoxels);
+    const auto field = CollisionField::build(*fine, kRadius);
+    std::vector<Vec3d> from;  // over the ball's top: the rest of phi_D is never read
+    for (const Vec3d& x : shellAt(0.28)) {
+        if (x.z() - kCentre.z() > 0.9 * (kBall + 0.28)) from.push_back(x);
+    }
+    ASSERT_GT(from.size(), 10u);
+    auto query = [&](const openvdb::FloatGrid& grid, openvdb::CoordBBox* reads) {
+        SurfaceProbe probe(grid, field.get());
+        probe.recordReads(reads);
+        std::vector<double> out;
+        for (Vec3d x : from) {
+            Vec3d n;
+            out.push_back(probe.value(x));
+            out.push_back(probe.closestPoint(x, n) ? x.x() + x.y() + x.z() + n.z() : 1e30);
+        }
+        return out;
+    };
+    openvdb::CoordBBox reads;
+    const std::vector<double> first = query(*fine, &reads);
+    ASSERT_FALSE(reads.empty());
+    auto changed = fine->deepCopy();
+    std::size_t outside = 0;
+    for (auto it = changed->tree().beginValueOn(); it; ++it) {
+        if (!reads.isInside(it.getCoord())) it.setValue(0.9f * it.getValue()), ++outside;
+    }
+    ASSERT_GT(outside, 1000u);
+    EXPECT_EQ(query(*changed, nullptr), first);
+}

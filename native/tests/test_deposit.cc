@@ -316,6 +316,38 @@ TEST(Deposit, DrapedLayerIsTheSameOnOneThreadAndTwo)
     }
 }
 
+TEST(Deposit, DrapedLayerReadsNothingOutsideItsReadBox)
+{
+    // Buildup keeps a plan made beside others only if no voxel it read was written since: reads() must
+    // hold every voxel the layer's flood, feet, rim taper and air march look at.
+    const auto solid = scanned({test::sphere(0.2, openvdb::Vec3d(0.0))});
+    const openvdb::Vec3d top(0.02, 0, 0.199);
+    const DrapedLayer layer(*solid, *solid, top, 0.1, 15.0, 4.0 * kLayerVoxel);
+    const DepositPlan plan = layer.plan(0.1, 0.8, 3.0 * kLayerVoxel);
+    ASSERT_GT(plan.added, 1e-4);
+    const openvdb::CoordBBox reads = layer.reads();
+    // Every voxel of phi_D outside the box changed (nearer the surface, as a deposit leaves it), and
+    // one inside: the first plan is made again bit for bit, the second not.
+    auto changedOutside = solid->deepCopy();
+    std::size_t outside = 0;
+    for (auto it = changedOutside->tree().beginValueOn(); it; ++it) {
+        if (!reads.isInside(it.getCoord())) it.setValue(0.8f * it.getValue()), ++outside;
+    }
+    ASSERT_GT(outside, 10000u);
+    const DrapedLayer again(*changedOutside, *solid, top, 0.1, 15.0, 4.0 * kLayerVoxel);
+    const DepositPlan same = again.plan(0.1, 0.8, 3.0 * kLayerVoxel);
+    EXPECT_EQ(same.added, plan.added);
+    ASSERT_EQ(same.writes.size(), plan.writes.size());
+    for (std::size_t i = 0; i < plan.writes.size(); ++i) {
+        ASSERT_EQ(same.writes[i].first, plan.writes[i].first);
+        ASSERT_EQ(same.writes[i].second, plan.writes[i].second) << i;
+    }
+    auto changedInside = solid->deepCopy();
+    changedInside->tree().setValue(openvdb::Coord::round(top / kLayerVoxel).offsetBy(0, 0, 1), -0.5f * float(kLayerVoxel));
+    const DrapedLayer other(*changedInside, *solid, top, 0.1, 15.0, 4.0 * kLayerVoxel);
+    EXPECT_NE(other.plan(0.1, 0.8, 3.0 * kLayerVoxel).added, plan.added);
+}
+
 TEST(Deposit, DrapedLayerWritesTheSameWhateverItsScratchLayout)
 {
     // A 0.3 m layer on the sphere's shoulder: its air march crosses many blocks' faces, and the blocks

@@ -18,6 +18,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <chrono>
@@ -56,6 +57,23 @@ constexpr double kWindResolveShare = 0.01;
 // and 11 run one batch a frame); the paper's rule's batches of small deposits 5-6% on Figure 10 and far
 // less on a slab with 10-voxel packages.
 constexpr double kCollisionRefreshShare = 0.02;
+
+// Deposits planned side by side per thread, at most (applyBatch). A wider round goes on further before
+// a plan reads what an earlier one wrote: on 2 threads, 25 frames, 2 / 4 / 8 side by side took Figure 9's
+// deposits 2.51 / 2.37 / 2.31 s and Figure 12's 1.30 / 1.14 / 1.07 s; Figure 10's (layers, each parallel
+// within) 25.2 / 25.3 / 25.1 s; one at a time, Figure 9's took 2.96 s.
+constexpr std::size_t kSpeculationPerThread = 4;
+// A deposit whose largest plan (under Hold, a draped layer: layerReach) reads a box of more voxels than
+// this is planned alone: plans side by side each hold their own layer's lists and scratch. Planning the
+// 512^3 bunny's small remainders beside its layers raised its 2-frame peak from 572-580 MB to 609-681.
+// The paper scenes' layers read 1.7 (Figure 10) and 4.5 million voxels (Figure 11), the 512^3 bunny's 50.
+constexpr std::uint64_t kSpeculativeRegionVoxels = std::uint64_t(1) << 23;
+// Where more than this share of the deposits drape layers, every deposit is expected to reach as far as
+// a layer (expectedRegion): on the Figure 10 bunny (64% layers) deposits expected to stay within their
+// shape's sphere drape layers that reach the others of their round, and 68-91 plans in 25 frames were
+// made in vain (1.02x the time of the waves, 1.04x the CPU); 3 with this. Figure 9 drapes 17%, Figure 12
+// 11%.
+constexpr double kLayersLikelyShare = 0.3;
 
 class Stopwatch
 {
@@ -140,6 +158,8 @@ struct FrameRun : DepositRun
     FrameStats stats;
     std::deque<Package> queue;
     LeafBackup* backup = nullptr;  ///< keeps each leaf of phi_D before it is first written (null: a copy)
+    std::int64_t layers = 0;       ///< of stats.deposits, draped layers
+    double lastLayerShare = 0.0;   ///< the last frame's layers per deposit (Simulation::mLayerShare)
 };
 
 std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceContext& context,
@@ -158,20 +178,14 @@ std::vector<TraceOutcome> traceBatch(std::vector<Package>& batch, const TraceCon
     return outcomes;
 }
 
-/// Where a deposit's plan may read phi_D and where it may write it (planReads holds writes).
-struct Influence
-{
-    openvdb::CoordBBox planReads, writes;
-};
-
-/// One deposit of a batch, scheduled in a wave of deposits none of which writes where another's plan reads.
+/// One deposit of a batch: its traced site, and the plan made for it with the voxels that plan read.
 struct ScheduledDeposit
 {
-    std::size_t index = 0;     ///< in the batch
-    Influence region;
-    int wave = 0;
-    DepositSite site;
+    std::size_t index = 0;      ///< in the batch
+    DepositSite traced;         ///< where its trace came to rest
+    DepositSite site;           ///< the rule's (planPackage() may move it)
     DepositPlan plan;
+    openvdb::CoordBBox reads;   ///< of phi_D, planning it
     openvdb::Vec3d lowest{0.0}; ///< where its remainder starts
     std::int64_t crossings = 0; ///< audit: its remainder's way there crossed phi_S
 };
@@ -191,49 +205,59 @@ openvdb::Vec3d remainderStart(const FrameRun& run, const DepositSite& site, Path
     return x;
 }
 
-/// The voxels a deposit at @a site may read while it is planned, and those it may write. Its centre
-/// lies within a domain radius of the site and its shape within a domain radius of the centre, with the
-/// band round it (planDeposit) or the shape's dry runs there (measureDeposit, findHoldSite's rim); a
-/// draped layer reads its block a domain radius and 7 voxels round the site and the feet's stencils up
-/// to 3 voxels beyond; two voxels more for trilinear stencils and rounding. Writes: the shape's sphere
-/// with its band, or the layer's block (a domain radius and 3 voxels).
-Influence influence(const FrameRun& run, const Package& p, const DepositSite& site)
+/// The voxels within @a reach (m) of @a x, every way.
+openvdb::CoordBBox boxAround(const Vec3d& x, double reach, double dx)
 {
-    const double dx = run.context.voxelSize;
-    const double domain = std::max(site.radius, widestDomain(run.settings.depositDomain) * p.radius());
-    const double band = run.surface.background();
-    auto box = [&](double reach) {
-        return openvdb::CoordBBox(openvdb::Coord::floor((site.surfacePoint - Vec3d(reach)) / dx),
-                                  openvdb::Coord::floor((site.surfacePoint + Vec3d(reach)) / dx) + openvdb::Coord(1));
-    };
-    const double shape = 2.0 * domain + band;
-    return {box(std::max(shape, domain + 10.0 * dx) + 2.0 * dx), box(std::max(shape, domain + 3.0 * dx) + 2.0 * dx)};
+    return openvdb::CoordBBox(openvdb::Coord::floor((x - Vec3d(reach)) / dx),
+                              openvdb::Coord::floor((x + Vec3d(reach)) / dx) + openvdb::Coord(1));
 }
 
-/// Each deposit goes one wave after the latest earlier deposit that writes where it reads while it is
-/// planned. A wave's deposits are planned together on phi_D as the wave found it, then written and their
-/// remainders lifted one by one in package order (applyBatch): so each plan sees every earlier deposit
-/// it could see, and each remainder's lift sees exactly the deposits before it. The waves give the result
-/// of applying the deposits one by one. Lifting a wave's remainders together after all its writes (as
-/// before) made a deposit conflict wherever its remainder's lift (three domain radii) could reach
-/// another's writes too: a wave on the Figure 12 buildings held 2.33 deposits (1.89 when any two
-/// regions that met conflicted), on the Figure 9 sphere 1.14; now 3.31 and 1.47 (the demo scene 3.19),
-/// the snow bit for bit the same. The schedule depends on the batch alone and no phase writes while
-/// another reads, so the snow is the same on any number of threads.
-int assignWaves(std::vector<ScheduledDeposit>& deposits)
+/// How far from its site a layer draped for package @a p reads phi_D (DrapedLayer::reads(): its box, 3
+/// voxels past the widest domain, and a band's width and 3 voxels more).
+double layerReach(const FrameRun& run, const Package& p)
 {
-    int waves = 0;
-    for (std::size_t i = 0; i < deposits.size(); ++i) {
-        int wave = 0;
-        for (std::size_t j = 0; j < i; ++j) {
-            if (deposits[j].wave >= wave && deposits[j].region.writes.hasOverlap(deposits[i].region.planReads)) {
-                wave = deposits[j].wave + 1;
-            }
-        }
-        deposits[i].wave = wave;
-        waves = std::max(waves, wave + 1);
-    }
-    return waves;
+    const double dx = run.context.voxelSize;
+    return kHoldMaxDomain * p.radius() + (std::ceil(run.surface.background() / dx) + 6.0) * dx;
+}
+
+/// Where the deposit of package @a p at @a site is expected to read and write phi_D: its shape's sphere
+/// round the traced centre with the band round it, or what a layer reads for the remainder of a draped
+/// layer (in a chain of them, nearly always another) and for any package where @a layersLikely. Only a
+/// guess, to choose which deposits to plan side by side (FitVolume widens its domain, a stall drapes a
+/// layer); what decides whether a plan is kept is what it really read.
+openvdb::CoordBBox expectedRegion(const FrameRun& run, const Package& p, const DepositSite& site, bool layersLikely)
+{
+    const double dx = run.context.voxelSize;
+    double reach = (site.centre - site.surfacePoint).length() + site.radius + run.surface.background() + 2.0 * dx;
+    if (p.draped || layersLikely) reach = std::max(reach, layerReach(run, p));
+    return boxAround(site.surfacePoint, reach, dx);
+}
+
+/// Whether the deposits so far (this frame's, else the last frame's) draped layers often enough that
+/// any deposit is expected to (kLayersLikelyShare).
+bool layersLikely(const FrameRun& run)
+{
+    const double share = run.stats.deposits > 0 ? double(run.layers) / double(run.stats.deposits) : run.lastLayerShare;
+    return share > kLayersLikelyShare;
+}
+
+/// Whether the deposit of package @a p at @a site may be planned beside others: not where the largest
+/// plan it can make (a draped layer, under Hold) spans more than kSpeculativeRegionVoxels.
+bool mayPlanBesideOthers(const FrameRun& run, const Package& p, const DepositSite& site)
+{
+    const openvdb::CoordBBox widest = run.settings.depositDomain == DepositDomain::Hold
+        ? boxAround(site.surfacePoint, layerReach(run, p), run.context.voxelSize) : expectedRegion(run, p, site, false);
+    return widest.volume() <= kSpeculativeRegionVoxels;
+}
+
+/// How many deposits are planned side by side at most: none beside another on one thread, where a plan
+/// made in vain is only lost time.
+std::size_t speculationWidth()
+{
+    const std::size_t threads = std::min<std::size_t>(
+        std::size_t(tbb::this_task_arena::max_concurrency()),
+        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+    return threads <= 1 ? 1 : kSpeculationPerThread * threads;
 }
 
 /// What a buffer of deposits changed, for the re-initialization: the voxels written by deposits of F_s
@@ -249,9 +273,17 @@ struct ChangedVoxels
     openvdb::MaskGrid deposits, layers;
 };
 
-/// Apply a batch's outcomes as in package order, then queue remainders in package order. Per wave: plan
-/// the raises in parallel (reads only), then write each (tree topology is not thread-safe) and lift its
-/// remainder to the raised surface, in package order.
+/// Apply a batch's outcomes as in package order, then queue remainders in package order.
+///
+/// The deposits are planned in rounds: a few at a time side by side on phi_D as the round found it (reads
+/// only), then, in package order, each written and its remainder lifted to the raised surface, up to the
+/// first whose plan read a voxel that an earlier one of the round wrote: it and those after it are
+/// planned again in the next round. So every plan kept read phi_D exactly as it would have been with
+/// the deposits written one by one, and the snow is that of writing them one by one, on any number of
+/// threads. A round takes the deposits in order while their expected regions (expectedRegion) are
+/// apart. The waves this replaces were scheduled before planning, on regions that had to bound any plan
+/// (a deposit's centre may move in by up to its radius: twice its domain round its site): a wave held
+/// 1.47 deposits on the Figure 9 sphere, 1.08 on the Figure 10 bunny.
 void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vector<TraceOutcome>& outcomes,
                 ChangedVoxels& changed)
 {
@@ -273,26 +305,52 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         }
         ScheduledDeposit d;
         d.index = i;
-        d.site = o.site;
-        d.region = influence(run, p, o.site);
+        d.traced = o.site;
         deposits.push_back(std::move(d));
     }
-    std::vector<std::vector<ScheduledDeposit*>> waves(std::size_t(assignWaves(deposits)));
-    for (ScheduledDeposit& d : deposits) waves[std::size_t(d.wave)].push_back(&d);
-    for (const std::vector<ScheduledDeposit*>& wave : waves) {
-        tbb::parallel_for(std::size_t(0), wave.size(), [&](std::size_t k) {
-            wave[k]->plan = planPackage(run, batch[wave[k]->index], wave[k]->site);
-        });
-        for (ScheduledDeposit* d : wave) {
-            applyPlan(run.surface, d->plan.layer ? changed.layers : changed.deposits, d->plan, run.backup);
-            PathAudit audit(run.context.solid, run.context.voxelSize);
-            d->lowest = remainderStart(run, d->site, audit);
-            d->crossings = audit.crossings();
-            d->plan.writes = {};  // done with: free it now
+    std::vector<openvdb::CoordBBox> expected(deposits.size());
+    std::vector<char> beside(deposits.size());
+    const bool layers = layersLikely(run);
+    for (std::size_t k = 0; k < deposits.size(); ++k) {
+        const Package& p = batch[deposits[k].index];
+        expected[k] = expectedRegion(run, p, deposits[k].traced, layers);
+        beside[k] = mayPlanBesideOthers(run, p, deposits[k].traced);
+    }
+    const std::size_t width = speculationWidth();
+    std::vector<openvdb::CoordBBox> written;  // by this round's deposits so far
+    for (std::size_t next = 0; next < deposits.size();) {
+        std::size_t end = next + 1;
+        while (beside[next] && end < deposits.size() && end - next < width && beside[end] &&
+               std::none_of(expected.begin() + std::ptrdiff_t(next), expected.begin() + std::ptrdiff_t(end),
+                            [&](const openvdb::CoordBBox& e) { return e.hasOverlap(expected[end]); })) {
+            ++end;
         }
+        tbb::parallel_for(next, end, [&](std::size_t k) {
+            ScheduledDeposit& d = deposits[k];
+            d.site = d.traced;
+            d.reads = openvdb::CoordBBox();
+            d.plan = planPackage(run, batch[d.index], d.site, d.reads);
+        });
+        written.clear();
+        std::size_t k = next;
+        for (; k < end; ++k) {
+            ScheduledDeposit& d = deposits[k];
+            if (std::any_of(written.begin(), written.end(), [&](const openvdb::CoordBBox& w) { return w.hasOverlap(d.reads); })) {
+                break;
+            }
+            written.push_back(applyPlan(run.surface, d.plan.layer ? changed.layers : changed.deposits, d.plan, run.backup));
+            PathAudit audit(run.context.solid, run.context.voxelSize);
+            d.lowest = remainderStart(run, d.site, audit);
+            d.crossings = audit.crossings();
+            d.plan.writes = {};  // done with: free it now
+        }
+        for (std::size_t m = k; m < end; ++m) deposits[m].plan = DepositPlan();
+        run.stats.replanned += std::int64_t(end - k);
+        next = k;
     }
     for (const ScheduledDeposit& d : deposits) {
         const Package& p = batch[d.index];
+        run.layers += d.plan.layer ? 1 : 0;
         run.stats.crossings += d.crossings;
         const double added = std::min(d.plan.added, p.volume);
         ++run.stats.deposits;
@@ -309,6 +367,7 @@ void applyBatch(FrameRun& run, const std::vector<Package>& batch, const std::vec
         next.id = mixSeed(p.id, std::uint64_t(p.steps));
         next.steps = p.steps;
         next.stalls = p.stalls + (isStall(added, p) ? 1 : 0);
+        next.draped = d.plan.layer;
         run.queue.push_back(next);
         ++run.stats.remainders;
     }
@@ -503,6 +562,7 @@ FrameStats Simulation::runFrameOn(LeafBackup* backup, Interrupter* interrupter)
     FrameRun run{{*work, mSettings, {}, mSettings.minPackageVolume > 0 ? mSettings.minPackageVolume : kDefaultMinVoxels * dx * dx * dx},
                  {}, {}, backup};
     run.stats.frame = mFrame + 1;
+    run.lastLayerShare = mLayerShare;
     run.context.surface = work.get();
     run.context.settings = &mSettings;
     run.context.angleOfRepose = angleOfRepose(mSettings.temperature);
@@ -642,6 +702,7 @@ FrameStats Simulation::runFrameOn(LeafBackup* backup, Interrupter* interrupter)
     mWind = wind;
     mFrame += 1;
     mCarry = carry;
+    mLayerShare = run.stats.deposits > 0 ? double(run.layers) / double(run.stats.deposits) : 0.0;
     run.stats.timeTotal = total.lap();
     return run.stats;
 }

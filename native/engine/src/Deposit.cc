@@ -42,6 +42,15 @@ inline double shapeDistance(const openvdb::Vec3d& w, double sphere, const Deposi
     return std::max({graph, sphere, floor});
 }
 
+/// The voxels forEachRaisedVoxel() visits (and reads) for @a shape with @a margin.
+openvdb::CoordBBox raisedVoxelBox(const DepositShape& shape, double margin, double dx)
+{
+    const double reach = shape.profile.r + margin;
+    const openvdb::Vec3d c = shape.centre;
+    return openvdb::CoordBBox(openvdb::Coord::floor((c - openvdb::Vec3d(reach)) / dx),
+                              openvdb::Coord::floor((c + openvdb::Vec3d(reach)) / dx) + openvdb::Coord(1));
+}
+
 /// Visit every voxel within @a margin of the deposit's sphere whose value the union with @a shape
 /// lowers, but those whose value is @a deepest or less: body(ijk, old, new), the new value no lower than
 /// -@a band.
@@ -51,8 +60,8 @@ void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, do
 {
     const double reach = shape.profile.r + margin;
     const openvdb::Vec3d c = shape.centre;
-    const openvdb::Coord lo = openvdb::Coord::floor((c - openvdb::Vec3d(reach)) / dx);
-    const openvdb::Coord hi = openvdb::Coord::floor((c + openvdb::Vec3d(reach)) / dx) + openvdb::Coord(1);
+    const openvdb::CoordBBox box = raisedVoxelBox(shape, margin, dx);
+    const openvdb::Coord lo = box.min(), hi = box.max();
     openvdb::Coord ijk;
     for (ijk[0] = lo[0]; ijk[0] <= hi[0]; ++ijk[0]) {
         for (ijk[1] = lo[1]; ijk[1] <= hi[1]; ++ijk[1]) {
@@ -99,6 +108,20 @@ using NearestFirst = std::priority_queue<std::pair<float, std::size_t>, std::vec
 
 } // namespace
 
+/// measureDeposit()'s margin past the sphere: see there.
+double measureMargin(double dx) { return 0.5 * dx; }
+
+openvdb::CoordBBox measureReads(const openvdb::FloatGrid& surface, const DepositShape& shape)
+{
+    const double dx = surface.voxelSize()[0];
+    return raisedVoxelBox(shape, measureMargin(dx), dx);
+}
+
+openvdb::CoordBBox planReads(const openvdb::FloatGrid& surface, const DepositShape& shape)
+{
+    return raisedVoxelBox(shape, surface.background(), surface.voxelSize()[0]);
+}
+
 double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape)
 {
     const double dx = surface.voxelSize()[0];
@@ -111,7 +134,7 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     // the voxels a write does, and 0.7 times those a whole voxel's margin visited. Nor do the voxels half a
     // voxel or more inside, lowered or not (1.0 - 1.0): left out before their shape is computed, they
     // were half the sphere's voxels and most of a dry run's time.
-    forEachRaisedVoxel(acc, dx, surface.background(), 0.5 * dx, -0.5 * dx, shape, [&](const openvdb::Coord&, float old, float updated) {
+    forEachRaisedVoxel(acc, dx, surface.background(), measureMargin(dx), -0.5 * dx, shape, [&](const openvdb::Coord&, float old, float updated) {
         added += insideFraction(updated, dx) - insideFraction(old, dx);
     });
     return added * dx * dx * dx;
@@ -132,15 +155,18 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     return plan;
 }
 
-void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan, LeafBackup* backup)
+openvdb::CoordBBox applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan, LeafBackup* backup)
 {
     auto acc = surface.getAccessor();
     auto mask = changed.getAccessor();
+    openvdb::CoordBBox written;
     for (const auto& [ijk, value] : plan.writes) {
         if (backup) backup->keep(ijk);
         acc.setValue(ijk, value);
         mask.setValueOn(ijk);
+        written.expand(ijk);
     }
+    return written;
 }
 
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape)
@@ -395,6 +421,15 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLa
     }
     if (kept.capacity() * sizeof(TaperCell) > kKeptScratchBytes) std::vector<TaperCell>().swap(kept);
     if (keptQueued.capacity() > kKeptScratchBytes) std::vector<std::uint8_t>().swap(keptQueued);
+}
+
+openvdb::CoordBBox DrapedLayer::reads() const
+{
+    if (mMaxHeight <= 0.0) return openvdb::CoordBBox();  // the constructor read nothing
+    // A foot lies at most |phi| <= band from its voxel, and centralSlope() reads from a voxel below its
+    // cell to two above.
+    const int past = std::max(kWindowMargin, int(std::ceil(double(mBand) / mDx)) + 3);
+    return openvdb::CoordBBox(mBox.lo - openvdb::Coord(past), mBox.lo + mBox.dim - openvdb::Coord(1) + openvdb::Coord(past));
 }
 
 template<typename Cells>
@@ -662,7 +697,7 @@ template<typename Store>
 DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) const
 {
     DepositPlan plan;
-    std::size_t lowered = 0;  // counted first: sized exactly, a plan's writes wait for their wave
+    std::size_t lowered = 0;  // counted first: sized exactly, a plan's writes wait for their round
     forEachLowered(0, mVoxels.size(), radius, alpha, height, [&](const Voxel&, float) { ++lowered; });
     plan.writes.reserve(lowered);
     Store written(mBox);

@@ -33,6 +33,8 @@ struct DepositShape
 
 /// The volume (m^3) that applyDeposit() would add, without changing anything.
 double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
+/// The voxels measureDeposit() reads for @a shape: a write anywhere else cannot change what it measures.
+openvdb::CoordBBox measureReads(const openvdb::FloatGrid& surface, const DepositShape& shape);
 
 /// What one deposit changes: the voxels it lowers with their new values, and the volume that adds.
 struct DepositPlan
@@ -45,10 +47,12 @@ struct DepositPlan
 /// Plan the union of phi_D with the deposit solid, writing only voxels within the band of the new
 /// surface. Reads only, so deposits far apart are planned in parallel.
 DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
+/// The voxels planDeposit() reads for @a shape.
+openvdb::CoordBBox planReads(const openvdb::FloatGrid& surface, const DepositShape& shape);
 
 /// Write a plan into phi_D, marking every written voxel in @a changed; each leaf is given to @a backup
-/// (if any) before it is first written.
-void applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan,
+/// (if any) before it is first written. Returns the box of the voxels written.
+openvdb::CoordBBox applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan,
                LeafBackup* backup = nullptr);
 
 /// planDeposit() then applyPlan(); returns the volume really added (m^3).
@@ -93,6 +97,9 @@ public:
     /// That layer's writes, and the volume they add.
     DepositPlan plan(double radius, double alpha, double height, ScratchLayout layout = ScratchLayout::BySize) const;
     double maxHeight() const { return mMaxHeight; }
+    /// The voxels of phi_D the layer reads (its box, the windows round it and the feet's stencils, the
+    /// farthest a band's width from a voxel of the box): a write anywhere else changes none of its plans.
+    openvdb::CoordBBox reads() const;
 
 private:
     struct Voxel

@@ -35,6 +35,29 @@ DepositShape shapeAt(const DepositRun& run, const DepositSite& site, double radi
     return shape;
 }
 
+/// measureDeposit(), widening @a reads by the voxels it reads.
+double measured(const DepositRun& run, const DepositShape& shape, openvdb::CoordBBox& reads)
+{
+    reads.expand(measureReads(run.surface, shape));
+    return measureDeposit(run.surface, shape);
+}
+
+/// planDeposit(), widening @a reads by the voxels it reads.
+DepositPlan planned(const DepositRun& run, const DepositShape& shape, openvdb::CoordBBox& reads)
+{
+    reads.expand(planReads(run.surface, shape));
+    return planDeposit(run.surface, shape);
+}
+
+/// A probe on phi_D that widens @a reads by every voxel it reads.
+struct RecordingProbe : SurfaceProbe
+{
+    RecordingProbe(const DepositRun& run, openvdb::CoordBBox& reads) : SurfaceProbe(run.surface, run.context.coarse)
+    {
+        recordReads(&reads);
+    }
+};
+
 /// A deposit's shape and the volume it would add to phi_D as it is now.
 struct Trial
 {
@@ -46,7 +69,8 @@ struct Trial
 /// DepositDomain::FitVolume: the largest domain, between the package radius and kMaxDomain times it,
 /// whose raise adds no more than the package holds. The raise is measured (dry run), not predicted,
 /// since on bumpy snow much of a shape lies inside snow already there.
-Trial fitDomain(const DepositRun& run, const Package& p, const DepositSite& first, SurfaceProbe& probe)
+Trial fitDomain(const DepositRun& run, const Package& p, const DepositSite& first, SurfaceProbe& probe,
+                openvdb::CoordBBox& reads)
 {
     constexpr double kMaxDomain = kFitMaxDomain, kGrowth = 1.3;
     constexpr int kBisections = 4;
@@ -59,7 +83,7 @@ Trial fitDomain(const DepositRun& run, const Package& p, const DepositSite& firs
         t.site.angle = first.angle;
         t.site.radius = radius;
         t.shape = shapeAt(run, t.site, radius);
-        t.volume = measureDeposit(run.surface, t.shape);
+        t.volume = measured(run, t.shape, reads);
         return t;
     };
     const double rMax = kMaxDomain * p.radius();
@@ -118,13 +142,15 @@ struct Wider
     bool found = false;
     DepositSite site;
     double full = 0.0;  ///< m^3, at the stable height
+    openvdb::CoordBBox reads;  ///< of phi_D, finding and measuring it
 };
 
 /// holdDeposit()'s wider domains from the tracer's @a first, 1.25 times wider each up to kHoldMaxDomain,
 /// each with its site (findHoldSite) and, where found, @a fullAt(site), the volume its stable shape
 /// holds (a dry run), in parallel: the search takes them narrowest first and stops at the first without a site
 /// or holding more than the package, so a wider one is measured only while no narrower one is known to
-/// stop it (and may be measured in vain, never read). Each reads only phi_D and seeds its own stream,
+/// stop it (and may be measured in vain, never read). @a fullAt(site, reads) widens reads by what it
+/// reads; each Wider keeps its own. Each reads only phi_D and seeds its own stream,
 /// so the search comes out as one by one. One by one, on the Figure 10 bunny (where nearly every
 /// domain holds almost nothing, so all four are measured) they kept one thread busy while the other
 /// waited.
@@ -141,13 +167,13 @@ std::vector<Wider> measureWider(const DepositRun& run, const Package& p, const D
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, radii.size(), 1), [&](const tbb::blocked_range<std::size_t>& r) {
         for (std::size_t k = r.begin(); k != r.end(); ++k) {
             if (k > stops.load(std::memory_order_relaxed)) continue;
-            SurfaceProbe probe(run.surface, run.context.coarse);
-            Random random(mixSeed(p.id, 0x5EEDull));
             Wider& w = wider[k];
+            RecordingProbe probe(run, w.reads);
+            Random random(mixSeed(p.id, 0x5EEDull));
             w.found = findHoldSite(first.surfacePoint, first.normal, radii[k], run.context.voxelSize, probe, random, w.site);
             if (w.found) {
                 w.site.angle = first.angle;
-                w.full = fullAt(w.site);
+                w.full = fullAt(w.site, w.reads);
             }
             if (!w.found || w.full > p.volume) {
                 std::size_t known = stops.load(std::memory_order_relaxed);
@@ -162,8 +188,9 @@ std::vector<Wider> measureWider(const DepositRun& run, const Package& p, const D
 /// DepositDomain::Hold: the deposit at @a site that holds the package, measured on phi_D (dry runs): the
 /// tracer's domain, else the first wider one (up to kHoldMaxDomain, its rim still inside phi_D) whose
 /// stable shape holds more than the package, with its height fitted to hold exactly the package (a low
-/// mound reads as a layer). What the widest stable shape cannot hold is the remainder.
-HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site)
+/// mound reads as a layer). What the widest stable shape cannot hold is the remainder. Widens @a reads
+/// by the voxels of phi_D it reads.
+HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site, openvdb::CoordBBox& reads)
 {
     const double target = p.volume, tolerance = run.minVolume;
     const DepositSite first = site;
@@ -175,18 +202,19 @@ HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site
     auto stableHeight = [&](double radius) {
         return ShapeFunction::stableHeight(radius, first.angle, run.context.angleOfRepose);
     };
-    const double full0 = measureDeposit(run.surface, shapeFor(first, stableHeight(first.radius)));
+    const double full0 = measured(run, shapeFor(first, stableHeight(first.radius)), reads);
     // Wider, at the stable height, while the rim still goes in, until one holds more than the package:
     // then its height is fitted. A domain the tracer had to shrink is not widened.
     auto fitHeight = [&](const DepositSite& s, double full) {
         const double hs = stableHeight(s.radius);
-        return HeldShape{shapeFor(s, largestBelow([&](double x) { return measureDeposit(run.surface, shapeFor(s, x)); },
+        return HeldShape{shapeFor(s, largestBelow([&](double x) { return measured(run, shapeFor(s, x), reads); },
                                                   0.0, 0.0, hs, full, target, tolerance))};
     };
     if (full0 > target) return fitHeight(first, full0);  // the tracer's domain holds it
-    const std::vector<Wider> wider = measureWider(run, p, first, [&](const DepositSite& s) {
-        return measureDeposit(run.surface, shapeFor(s, stableHeight(s.radius)));
+    const std::vector<Wider> wider = measureWider(run, p, first, [&](const DepositSite& s, openvdb::CoordBBox& found) {
+        return measured(run, shapeFor(s, stableHeight(s.radius)), found);
     });
+    for (const Wider& w : wider) reads.expand(w.reads);  // those measured in vain too: they read it
     DepositSite fits = first;  // of the domains that hold less than the package, the one holding most
     double most = full0;
     for (const Wider& w : wider) {  // in order, narrowest first: the first that holds more than the package
@@ -261,12 +289,15 @@ openvdb::Vec3d holdHeading(const DepositRun& run, const DepositSite& site, bool 
 /// DepositDomain::Hold where the stable shape over the tangent plane holds (almost) none of package @a p
 /// (isStall: @a held): the layer draped over phi_D at the site instead (DrapedLayer), kHoldDomain to
 /// kHoldMaxDomain package radii wide, its height fitted to hold the package. Where it holds more than
-/// @a held, returns true with its plan in @a plan and the site's centre and radius moved to it.
-bool drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, double held, DepositPlan& plan)
+/// @a held, returns true with its plan in @a plan and the site's centre and radius moved to it. Widens
+/// @a reads by the voxels of phi_D the layer reads.
+bool drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, double held, DepositPlan& plan,
+                openvdb::CoordBBox& reads)
 {
     const double target = p.volume, alpha = run.settings.alpha, widest = kHoldMaxDomain * p.radius();
     const DrapedLayer layer(run.surface, *run.context.solid, site.surfacePoint, widest, run.context.angleOfRepose,
                             kHoldDrapeVoxels * run.context.voxelSize);
+    reads.expand(layer.reads());
     const double top = layer.maxHeight();
     if (top <= 0.0) return false;
     std::vector<double> radii;  // narrowest first
@@ -311,26 +342,21 @@ bool drapeLayer(const DepositRun& run, const Package& p, DepositSite& site, doub
 
 bool isStall(double added, const Package& p) { return added < kHoldStallShare * p.volume; }
 
-double widestDomain(DepositDomain rule)
-{
-    return rule == DepositDomain::FitVolume ? kFitMaxDomain : rule == DepositDomain::Hold ? kHoldMaxDomain : 0.0;
-}
-
 /// The raise of phi_D for package @a p at the stable site its trace found (the site FitVolume settles
 /// on replaces @a site). Reads only.
-DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& site)
+DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& site, openvdb::CoordBBox& reads)
 {
     if (run.settings.depositDomain == DepositDomain::Hold) {
         // A stall's own plan is made only when no layer replaces it: its volume was measured already (by
         // the dry run, which agrees with the plan's to a rounding: a decision could differ only at a
         // tie). On the Figure 10 bunny, where every deposit stalls, such a plan cost 0.6 ms, thrown away.
-        const HeldShape held = holdDeposit(run, p, site);
+        const HeldShape held = holdDeposit(run, p, site, reads);
         DepositPlan plan;
-        if (held.volume < 0.0) plan = planDeposit(run.surface, held.shape);
+        if (held.volume < 0.0) plan = planned(run, held.shape, reads);
         const double added = held.volume < 0.0 ? plan.added : held.volume;
-        const bool draped = isStall(added, p) && drapeLayer(run, p, site, added, plan);
-        if (!draped && held.volume >= 0.0) plan = planDeposit(run.surface, held.shape);
-        SurfaceProbe probe(run.surface, run.context.coarse);
+        const bool draped = isStall(added, p) && drapeLayer(run, p, site, added, plan, reads);
+        if (!draped && held.volume >= 0.0) plan = planned(run, held.shape, reads);
+        RecordingProbe probe(run, reads);
         Random random(mixSeed(p.id, 0xD20Bull));
         const bool inwards = p.stalls + (isStall(plan.added, p) ? 1 : 0) <= kHoldInwardStalls;
         site.lowest = site.centre + holdHeading(run, site, inwards, probe, random) * site.radius;
@@ -338,14 +364,14 @@ DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& si
     }
     DepositShape shape = shapeAt(run, site, site.radius);
     if (run.settings.depositDomain == DepositDomain::FitVolume) {
-        SurfaceProbe probe(run.surface, run.context.coarse);  // phi_D with this batch's earlier deposits
-        const Trial fit = fitDomain(run, p, site, probe);
+        RecordingProbe probe(run, reads);  // phi_D with this batch's earlier deposits
+        const Trial fit = fitDomain(run, p, site, probe, reads);
         if (fit.volume >= 0.0) {
             site = fit.site;
             shape = fit.shape;
         }
     }
-    return planDeposit(run.surface, shape);
+    return planned(run, shape, reads);
 }
 
 } // namespace snow::_internal

@@ -16,7 +16,7 @@ namespace snow::_internal {
 /// FitVolume's widest domain, in package radii.
 constexpr double kFitMaxDomain = 2.5;
 
-/// What a rule reads while a frame runs: phi_D with the deposits applied so far (read only while a wave
+/// What a rule reads while a frame runs: phi_D with the deposits applied so far (read only while a round
 /// is planned), the settings, the tracer's context, and the smallest remainder still traced.
 struct DepositRun
 {
@@ -28,14 +28,12 @@ struct DepositRun
 
 /// The raise of phi_D for package @a p at the stable site its trace found, under the settings' rule.
 /// FitVolume and Hold may settle on another site (a wider domain, a draped layer): it replaces @a site,
-/// whose lowest point is set to where Hold sends the remainder. Reads only, so a wave of deposits with
-/// disjoint regions plans in parallel.
-DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& site);
+/// whose lowest point is set to where Hold sends the remainder. Reads only, widening @a reads by every
+/// voxel of phi_D it reads: a plan stays valid while no write touches that box, so deposits plan in
+/// parallel.
+DepositPlan planPackage(const DepositRun& run, const Package& p, DepositSite& site, openvdb::CoordBBox& reads);
 
 /// Whether a deposit that adds @a added holds (almost) none of package @a p (kHoldStallShare).
 bool isStall(double added, const Package& p);
-
-/// The widest deposit domain @a rule may use, in package radii (0: the tracer's own).
-double widestDomain(DepositDomain rule);
 
 } // namespace snow::_internal

@@ -79,6 +79,7 @@ struct Package
     std::uint64_t id = 0;  ///< seeds the package's random stream
     int steps = 0;         ///< steps taken, carried over to its remainders
     int stalls = 0;        ///< deposits of its chain that held (almost) none of it (DepositDomain::Hold)
+    bool draped = false;   ///< the remainder of a draped layer: its deposit is expected to be one too
 
     double radius() const { return std::cbrt(volume * 3.0 / (4.0 * M_PI)); }
 };

@@ -30,6 +30,12 @@ public:
         mMaxStep = coarse->maxStep();
     }
 
+    /// From now on every voxel of the fine grid a query reads widens @a reads (null: no record): a
+    /// deposit's plan is kept only if no deposit written after the state it read touched what it read
+    /// (Buildup.cc's speculative rounds). The coarse field is not recorded: it does not change while
+    /// deposits are planned.
+    void recordReads(openvdb::CoordBBox* reads) { mReads = reads; }
+
     /// phi at a world point.
     double value(const openvdb::Vec3d& p)
     {
@@ -44,7 +50,7 @@ public:
     double valueAndGradient(const openvdb::Vec3d& p, openvdb::Vec3d& gradient)
     {
         const openvdb::Vec3d xyz = p * mInvDx;
-        mStencil.moveTo(xyz);
+        moveFineTo(xyz);
         const double fine = mStencil.interpolation(xyz);
         if (!mCoarse || std::abs(fine) < mTrust) {
             gradient = mStencil.gradient(xyz);
@@ -117,8 +123,18 @@ private:
     double fineValue(const openvdb::Vec3d& p)
     {
         const openvdb::Vec3d xyz = p * mInvDx;
-        mStencil.moveTo(xyz);
+        moveFineTo(xyz);
         return mStencil.interpolation(xyz);
+    }
+
+    /// The box stencil reads the cell's eight corners, floor(xyz) to floor(xyz) + (1, 1, 1).
+    void moveFineTo(const openvdb::Vec3d& xyz)
+    {
+        mStencil.moveTo(xyz);
+        if (mReads) {
+            const openvdb::Coord ijk = openvdb::Coord::floor(xyz);
+            mReads->expand(openvdb::CoordBBox(ijk, ijk.offsetBy(1)));
+        }
     }
 
     /// Past the fine band's trusted width the true distance is at least the fine value's: the coarse
@@ -132,6 +148,7 @@ private:
     double mInvDx;
     std::optional<openvdb::math::BoxStencil<const openvdb::FloatGrid>> mCoarse;
     double mInvH = 0.0, mTrust = 0.0, mMaxStep = 0.0;
+    openvdb::CoordBBox* mReads = nullptr;
 };
 
 } // namespace snow::_internal

@@ -76,6 +76,7 @@ struct FrameStats
     std::int64_t remainders = 0;   ///< smaller slide packages made from deposit remainders
     std::int64_t blocked = 0;      ///< of the lost, the ones whose every way on crossed a solid
     std::int64_t crossings = 0;    ///< package moves whose path crossed phi_S: the invariant, always 0
+    std::int64_t replanned = 0;    ///< deposits planned beside others and again: one before them wrote what they read
     double volumeEmitted = 0.0;
     double volumeAdded = 0.0;      ///< what V(phi_D) grew by (OpenVDB's LevelSetMeasure), re-initialization included
     double volumeDeposited = 0.0;  ///< the sum of what each raise added, by its own measure (smeared Heaviside)
@@ -163,6 +164,9 @@ private:
     std::shared_ptr<WindField> mWind;  ///< null in still air
     openvdb::BoolGrid::Ptr mNoStick;   ///< null: snow sticks wherever it lands stably
     double mSurfaceVolume = 0.0;       ///< V(phi_D) after the last complete frame
+    /// Of the last frame's deposits, the share that draped layers: how applyBatch() expects deposits to
+    /// reach, a hint to its scheduling that never changes the snow (so not kept with the state).
+    double mLayerShare = 0.0;
     /// Set while runFrame() or landingPoint() runs: a second call from another thread is refused, not
     /// interleaved (each would advance the same frame). Held by pointer so the Simulation stays movable.
     std::unique_ptr<std::atomic<bool>> mRunning = std::make_unique<std::atomic<bool>>(false);

@@ -106,10 +106,10 @@ struct LaterEntry
 };
 using NearestFirst = std::priority_queue<std::pair<float, std::size_t>, std::vector<std::pair<float, std::size_t>>, LaterEntry>;
 
-} // namespace
-
 /// measureDeposit()'s margin past the sphere: see there.
 double measureMargin(double dx) { return 0.5 * dx; }
+
+} // namespace
 
 openvdb::CoordBBox measureReads(const openvdb::FloatGrid& surface, const DepositShape& shape)
 {

@@ -53,7 +53,7 @@ openvdb::CoordBBox planReads(const openvdb::FloatGrid& surface, const DepositSha
 /// Write a plan into phi_D, marking every written voxel in @a changed; each leaf is given to @a backup
 /// (if any) before it is first written. Returns the box of the voxels written.
 openvdb::CoordBBox applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan,
-               LeafBackup* backup = nullptr);
+                             LeafBackup* backup = nullptr);
 
 /// planDeposit() then applyPlan(); returns the volume really added (m^3).
 double applyDeposit(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositShape& shape);

@@ -214,10 +214,12 @@ HeldShape holdDeposit(const DepositRun& run, const Package& p, DepositSite& site
     const std::vector<Wider> wider = measureWider(run, p, first, [&](const DepositSite& s, openvdb::CoordBBox& found) {
         return measured(run, shapeFor(s, stableHeight(s.radius)), found);
     });
-    for (const Wider& w : wider) reads.expand(w.reads);  // those measured in vain too: they read it
     DepositSite fits = first;  // of the domains that hold less than the package, the one holding most
     double most = full0;
     for (const Wider& w : wider) {  // in order, narrowest first: the first that holds more than the package
+        // What this search read: those measured in vain past its end change nothing it decides (and
+        // whether they were measured at all depends on the threads' timing).
+        reads.expand(w.reads);
         if (!w.found) break;
         if (w.full > target) {
             site = w.site;

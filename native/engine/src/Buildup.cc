@@ -64,10 +64,11 @@ constexpr double kCollisionRefreshShare = 0.02;
 // within) 25.2 / 25.3 / 25.1 s; one at a time, Figure 9's took 2.96 s.
 constexpr std::size_t kSpeculationPerThread = 4;
 // A deposit whose largest plan (under Hold, a draped layer: layerReach) reads a box of more voxels than
-// this is planned alone: plans side by side each hold their own layer's lists and scratch. Planning the
-// 512^3 bunny's small remainders beside its layers raised its 2-frame peak from 572-580 MB to 609-681.
-// The paper scenes' layers read 1.7 (Figure 10) and 4.5 million voxels (Figure 11), the 512^3 bunny's 50.
-constexpr std::uint64_t kSpeculativeRegionVoxels = std::uint64_t(1) << 23;
+// this is planned alone: plans side by side each hold their own layer's lists and scratch. Planned beside
+// others, the 2-frame peaks of the bunny at 256^3 (layers of 8.0 million voxels) and 512^3 (50 million)
+// rose from 274 to 333 MB and from 572-580 to 609-681 MB; with this bound 281-282 and 572-579. The paper
+// scenes' layers read 1.7 (Figure 10) and 4.6 million voxels (Figure 11).
+constexpr std::uint64_t kSpeculativeRegionVoxels = std::uint64_t(6) << 20;
 // Where more than this share of the deposits drape layers, every deposit is expected to reach as far as
 // a layer (expectedRegion): on the Figure 10 bunny (64% layers) deposits expected to stay within their
 // shape's sphere drape layers that reach the others of their round, and 68-91 plans in 25 frames were

@@ -8,6 +8,7 @@ add_library(snowengine STATIC
   engine/src/AngleOfRepose.cc
   engine/src/Buildup.cc
   engine/src/CollisionField.cc
+  engine/src/DepositRounds.cc
   engine/src/DepositRule.cc
   engine/src/Deposit.cc
   engine/src/MaskedReinitializer.cc

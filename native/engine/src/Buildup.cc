@@ -2,6 +2,7 @@
 
 #include "CollisionField.h"
 #include "Deposit.h"
+#include "DepositRounds.h"
 #include "DepositRule.h"
 #include "LeafBackup.h"
 #include "PackageTracer.h"
@@ -18,7 +19,6 @@
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <chrono>
@@ -57,24 +57,6 @@ constexpr double kWindResolveShare = 0.01;
 // and 11 run one batch a frame); the paper's rule's batches of small deposits 5-6% on Figure 10 and far
 // less on a slab with 10-voxel packages.
 constexpr double kCollisionRefreshShare = 0.02;
-
-// Deposits planned side by side per thread, at most (applyBatch). A wider round goes on further before
-// a plan reads what an earlier one wrote: on 2 threads, 25 frames, 2 / 4 / 8 side by side took Figure 9's
-// deposits 2.51 / 2.37 / 2.31 s and Figure 12's 1.30 / 1.14 / 1.07 s; Figure 10's (layers, each parallel
-// within) 25.2 / 25.3 / 25.1 s; one at a time, Figure 9's took 2.96 s.
-constexpr std::size_t kSpeculationPerThread = 4;
-// A deposit whose largest plan (under Hold, a draped layer: layerReach) reads a box of more voxels than
-// this is planned alone: plans side by side each hold their own layer's lists and scratch. Planned beside
-// others, the 2-frame peaks of the bunny at 256^3 (layers of 8.0 million voxels) and 512^3 (50 million)
-// rose from 274 to 333 MB and from 572-580 to 609-681 MB; with this bound 281-282 and 572-579. The paper
-// scenes' layers read 1.7 (Figure 10) and 4.6 million voxels (Figure 11).
-constexpr std::uint64_t kSpeculativeRegionVoxels = std::uint64_t(6) << 20;
-// Where more than this share of the deposits drape layers, every deposit is expected to reach as far as
-// a layer (expectedRegion): on the Figure 10 bunny (64% layers) deposits expected to stay within their
-// shape's sphere drape layers that reach the others of their round, and 68-91 plans in 25 frames were
-// made in vain (1.02x the time of the waves, 1.04x the CPU); 3 with this. Figure 9 drapes 17%, Figure 12
-// 11%.
-constexpr double kLayersLikelyShare = 0.3;
 
 class Stopwatch
 {
@@ -206,59 +188,12 @@ openvdb::Vec3d remainderStart(const FrameRun& run, const DepositSite& site, Path
     return x;
 }
 
-/// The voxels within @a reach (m) of @a x, every way.
-openvdb::CoordBBox boxAround(const Vec3d& x, double reach, double dx)
-{
-    return openvdb::CoordBBox(openvdb::Coord::floor((x - Vec3d(reach)) / dx),
-                              openvdb::Coord::floor((x + Vec3d(reach)) / dx) + openvdb::Coord(1));
-}
-
-/// How far from its site a layer draped for package @a p reads phi_D (DrapedLayer::reads(): its box, 3
-/// voxels past the widest domain, and a band's width and 3 voxels more).
-double layerReach(const FrameRun& run, const Package& p)
-{
-    const double dx = run.context.voxelSize;
-    return kHoldMaxDomain * p.radius() + (std::ceil(run.surface.background() / dx) + 6.0) * dx;
-}
-
-/// Where the deposit of package @a p at @a site is expected to read and write phi_D: its shape's sphere
-/// round the traced centre with the band round it, or what a layer reads for the remainder of a draped
-/// layer (in a chain of them, nearly always another) and for any package where @a layersLikely. Only a
-/// guess, to choose which deposits to plan side by side (FitVolume widens its domain, a stall drapes a
-/// layer); what decides whether a plan is kept is what it really read.
-openvdb::CoordBBox expectedRegion(const FrameRun& run, const Package& p, const DepositSite& site, bool layersLikely)
-{
-    const double dx = run.context.voxelSize;
-    double reach = (site.centre - site.surfacePoint).length() + site.radius + run.surface.background() + 2.0 * dx;
-    if (p.draped || layersLikely) reach = std::max(reach, layerReach(run, p));
-    return boxAround(site.surfacePoint, reach, dx);
-}
-
 /// Whether the deposits so far (this frame's, else the last frame's) draped layers often enough that
 /// any deposit is expected to (kLayersLikelyShare).
 bool layersLikely(const FrameRun& run)
 {
     const double share = run.stats.deposits > 0 ? double(run.layers) / double(run.stats.deposits) : run.lastLayerShare;
     return share > kLayersLikelyShare;
-}
-
-/// Whether the deposit of package @a p at @a site may be planned beside others: not where the largest
-/// plan it can make (a draped layer, under Hold) spans more than kSpeculativeRegionVoxels.
-bool mayPlanBesideOthers(const FrameRun& run, const Package& p, const DepositSite& site)
-{
-    const openvdb::CoordBBox widest = run.settings.depositDomain == DepositDomain::Hold
-        ? boxAround(site.surfacePoint, layerReach(run, p), run.context.voxelSize) : expectedRegion(run, p, site, false);
-    return widest.volume() <= kSpeculativeRegionVoxels;
-}
-
-/// How many deposits are planned side by side at most: none beside another on one thread, where a plan
-/// made in vain is only lost time.
-std::size_t speculationWidth()
-{
-    const std::size_t threads = std::min<std::size_t>(
-        std::size_t(tbb::this_task_arena::max_concurrency()),
-        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
-    return threads <= 1 ? 1 : kSpeculationPerThread * threads;
 }
 
 /// What a buffer of deposits changed, for the re-initialization: the voxels written by deposits of F_s

@@ -11,6 +11,7 @@ add_library(snowengine STATIC
   engine/src/DepositRounds.cc
   engine/src/DepositRule.cc
   engine/src/Deposit.cc
+  engine/src/DrapedLayerStore.cc
   engine/src/MaskedReinitializer.cc
   engine/src/PackageTracer.cc
   engine/src/SurfacePath.cc

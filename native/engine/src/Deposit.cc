@@ -45,10 +45,7 @@ inline double shapeDistance(const openvdb::Vec3d& w, double sphere, const Deposi
 /// The voxels forEachRaisedVoxel() visits (and reads) for @a shape with @a margin.
 openvdb::CoordBBox raisedVoxelBox(const DepositShape& shape, double margin, double dx)
 {
-    const double reach = shape.profile.r + margin;
-    const openvdb::Vec3d c = shape.centre;
-    return openvdb::CoordBBox(openvdb::Coord::floor((c - openvdb::Vec3d(reach)) / dx),
-                              openvdb::Coord::floor((c + openvdb::Vec3d(reach)) / dx) + openvdb::Coord(1));
+    return voxelsWithin(shape.centre, shape.profile.r + margin, dx);
 }
 
 /// Visit every voxel within @a margin of the deposit's sphere whose value the union with @a shape

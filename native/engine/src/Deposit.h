@@ -31,6 +31,14 @@ struct DepositShape
     double floor = 0.0;
 };
 
+/// The voxels within @a reach (m) of the world point @a x every way (index space, @a dx a voxel): a box
+/// that holds every voxel whose centre lies within that sphere.
+inline openvdb::CoordBBox voxelsWithin(const openvdb::Vec3d& x, double reach, double dx)
+{
+    return openvdb::CoordBBox(openvdb::Coord::floor((x - openvdb::Vec3d(reach)) / dx),
+                              openvdb::Coord::floor((x + openvdb::Vec3d(reach)) / dx) + openvdb::Coord(1));
+}
+
 /// The volume (m^3) that applyDeposit() would add, without changing anything.
 double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& shape);
 /// The voxels measureDeposit() reads for @a shape: a write anywhere else cannot change what it measures.

@@ -10,15 +10,6 @@ namespace snow::_internal {
 
 namespace {
 
-using openvdb::Vec3d;
-
-/// The voxels within @a reach (m) of @a x, every way.
-openvdb::CoordBBox boxAround(const Vec3d& x, double reach, double dx)
-{
-    return openvdb::CoordBBox(openvdb::Coord::floor((x - Vec3d(reach)) / dx),
-                              openvdb::Coord::floor((x + Vec3d(reach)) / dx) + openvdb::Coord(1));
-}
-
 /// How far from its site a layer draped for package @a p reads phi_D (DrapedLayer::reads(): its box, 3
 /// voxels past the widest domain, and a band's width and 3 voxels more).
 double layerReach(const DepositRun& run, const Package& p)
@@ -34,13 +25,13 @@ openvdb::CoordBBox expectedRegion(const DepositRun& run, const Package& p, const
     const double dx = run.context.voxelSize;
     double reach = (site.centre - site.surfacePoint).length() + site.radius + run.surface.background() + 2.0 * dx;
     if (p.draped || layersLikely) reach = std::max(reach, layerReach(run, p));
-    return boxAround(site.surfacePoint, reach, dx);
+    return voxelsWithin(site.surfacePoint, reach, dx);
 }
 
 bool mayPlanBesideOthers(const DepositRun& run, const Package& p, const DepositSite& site)
 {
     const openvdb::CoordBBox widest = run.settings.depositDomain == DepositDomain::Hold
-        ? boxAround(site.surfacePoint, layerReach(run, p), run.context.voxelSize) : expectedRegion(run, p, site, false);
+        ? voxelsWithin(site.surfacePoint, layerReach(run, p), run.context.voxelSize) : expectedRegion(run, p, site, false);
     return widest.volume() <= kSpeculativeRegionVoxels;
 }
 

@@ -15,6 +15,7 @@ namespace snow::_internal {
 class BoxBits
 {
 public:
+    BoxBits() : BoxBits(0, 0, 0) {}
     /// An empty box of @a nx x @a ny x @a nz voxels (x slowest, z fastest, as the layer's Box).
     BoxBits(int nx, int ny, int nz)
         : mNx(nx), mNy(ny), mNz(nz), mWords((nz + 63) / 64), mBits(std::size_t(nx) * ny * mWords, 0) {}

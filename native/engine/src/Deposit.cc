@@ -230,7 +230,10 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
 
     // Bits, not a byte a voxel: the box is a widest radius each way (33 million voxels on average for
     // a 0.4 m layer on the 512^3 bunny) and the flood reaches only a shell of it.
-    BoxBits queued(mBox.dim[0], mBox.dim[1], mBox.dim[2]), nearBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    BoxBits queued(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    mFlooded = BoxBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    mOpenAbove = BoxBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    BoxBits& nearBits = mFlooded;
     auto local = [&](const openvdb::Coord& ijk) { return ijk - mBox.lo; };
     auto queueOnce = [&](const openvdb::Coord& ijk) {
         const openvdb::Coord l = local(ijk);
@@ -252,8 +255,13 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
         if (d >= widest) return;
         const float old = phi.getValue(ijk);
-        if (old < -depth || old > reach || objectAt(ijk)) return;
+        if (old < -depth) return;
         const openvdb::Coord l = local(ijk);
+        if (objectAt(ijk)) return;
+        if (old > reach) {  // free air past the reach: where plan()'s march may go (marchAirAbove)
+            mOpenAbove.set(l[0], l[1], l[2]);
+            return;
+        }
         nearBits.set(l[0], l[1], l[2]);
         near.push_back(ijk);
         nearOld.push_back(old);
@@ -558,9 +566,22 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
         return bool(f & Written::kOpen);
     };
     // Only the lowered voxels next to such air start the march: the others, deep in the layer, are
-    // never updated and update nothing (queued, they cost a heap's push and pop each).
+    // never updated and update nothing (queued, they cost a heap's push and pop each). The flood has
+    // looked at every neighbour of its voxels and kept those that are such air (mOpenAbove: nothing is
+    // written there yet), so for them the test is six bits; the objects' voxels under the layer are
+    // tested one neighbour at a time. (Tested so for all, the edges took a third of the march.)
     NearestFirst queue;
     for (const auto& [ijk, v] : plan.writes) {
+        const openvdb::Coord l = ijk - mBox.lo;
+        if (mFlooded.test(l[0], l[1], l[2])) {
+            // A flooded voxel lies inside the box's two-voxel margin: its neighbours lie in the box.
+            if (mOpenAbove.test(l[0] - 1, l[1], l[2]) || mOpenAbove.test(l[0] + 1, l[1], l[2]) ||
+                mOpenAbove.test(l[0], l[1] - 1, l[2]) || mOpenAbove.test(l[0], l[1] + 1, l[2]) ||
+                mOpenAbove.test(l[0], l[1], l[2] - 1) || mOpenAbove.test(l[0], l[1], l[2] + 1)) {
+                queue.emplace(v, mBox.at(ijk));
+            }
+            continue;
+        }
         bool edge = false;
         const std::size_t here = written.slot(ijk);
         for (int axis = 0; axis < 3 && !edge; ++axis) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include "BlockSlots.h"
+#include "BoxBits.h"
 #include "MaskedReinitializer.h"
 #include "Package.h"
 
@@ -292,6 +293,8 @@ private:
     std::vector<Voxel> mVoxels;  ///< near the zero crossing: lowered
     Box mBox;
     Window mPhi, mObjects;  ///< phi_D and phi_S over mBox and kWindowMargin voxels more
+    BoxBits mFlooded;    ///< over mBox: the flood's voxels (free, near the zero crossing, joined to x_s)
+    BoxBits mOpenAbove;  ///< over mBox: free voxels past the reach next to one of them, found by the flood
     openvdb::Vec3d mSurfacePoint;
     double mWidest = 0.0;
     float mReach = 0.0f;

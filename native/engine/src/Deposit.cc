@@ -12,6 +12,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
+#include <tbb/task_group.h>
 
 #include <algorithm>
 #include <cstdint>
@@ -19,6 +20,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <limits>
 #include <vector>
 
@@ -214,6 +216,9 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // of an earlier layer, say) tilted with every step of it, and neighbouring voxels were lowered by
     // amounts a voxel apart, which the next layer's slopes read again.
     struct Foot { double distance, stable, slack; };
+    /// A chunk of the flood's voxels (phi_D there) and, once a task has taken them, their feet.
+    struct FloodChunk { std::vector<openvdb::Coord> ijk; std::vector<float> old; std::vector<Foot> feet; };
+    constexpr std::size_t kFloodChunk = 512;
     const FootLimits limits(angleOfRepose, kRimMarginDeg);
     auto footOf = [&](auto& phi, const openvdb::Coord& ijk, float old) {
         const openvdb::Vec3d g = gradient(phi, ijk);
@@ -242,14 +247,67 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         return true;
     };
 
+    struct Under { openvdb::Coord ijk; float old; Foot foot; };
+    // The objects' voxels under the new snow, so phi_D stays a distance through the old surface (left
+    // as they were, the object's skin stayed near zero under the snow, and OpenVDB's volume measure
+    // counted it as surface): those within the depth whose nearest face (read off phi_S) lies against
+    // a free voxel of the layer. The voxels of a wall nearer its other face keep their values: the
+    // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
+    // directions, a box dilation done axis by axis on bits, BoxBits.h) of a free voxel of the layer.
+    std::vector<Under> under;
+    auto findUnder = [&] {
+        const int grow = int(std::ceil(reach / mDx));
+        const BoxBits candidates = nearBits.dilated(grow);
+        // Tested in parallel, then put in the sparse tree's order (that of the dilated mask this replaced),
+        // so the sums over mVoxels come out as they did.
+        tbb::enumerable_thread_specific<std::vector<Under>> found;
+        auto readers = [&] { return std::make_pair(mPhi.reader(surface), mObjects.reader(solid)); };
+        candidates.forEachSet(readers, [&](auto& task, int x, int y, int z) {
+            auto& [phiAcc, obj] = task;
+            auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
+            const openvdb::Coord ijk = mBox.lo.offsetBy(x, y, z);
+            const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
+            if (d >= widest || !isObject(ijk)) return;
+            const float old = phiAcc.getValue(ijk);
+            if (old < -depth) return;
+            const openvdb::Vec3d outward = gradient(obj, ijk);
+            if (outward.length() < 1e-9) return;
+            const openvdb::Vec3d n = outward / outward.length();
+            const double depth = -double(obj.getValue(ijk)) / mDx;
+            bool beneath = false;  // the first free voxel past the nearest face, along the normal, is the layer's
+            for (double past = 0.5; past <= 2.0 && !beneath; past += 0.5) {
+                const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
+                if (isObject(q)) continue;
+                if (mBox.contains(q)) {
+                    const openvdb::Coord l = local(q);
+                    beneath = nearBits.test(l[0], l[1], l[2]);
+                }
+                break;
+            }
+            if (!beneath) return;
+            const Foot foot = footOf(phiAcc, ijk, old);
+            if (foot.stable > 0.0) found.local().push_back({ijk, old, foot});
+        });
+        for (const auto& some : found) under.insert(under.end(), some.begin(), some.end());
+    };
     // The free voxels near the surface joined to x_s through such voxels (never through the air, so
     // never to another surface across a gap), breadth first. A voxel is looked at once, when first
     // reached (the order of first visits is what fixes the order of the sums in measure()), and only
     // those that take part are queued: the queue is the list. (Queued first and looked at when taken
     // out, the voxels round the layer, three in four of those queued, took 12 bytes each: 48 MB for a
-    // 512^3 layer.)
-    std::vector<openvdb::Coord> near;
-    std::vector<float> nearOld;
+    // 512^3 layer.) The list is kept in chunks, and each chunk's feet are taken by a task as soon as
+    // the flood has filled it (each voxel's foot is its own): the flood is serial, and the feet
+    // waited for it while the other threads had nothing to do.
+    std::deque<FloodChunk> flooded;
+    flooded.emplace_back();
+    tbb::task_group feetTasks;
+    auto takeFeet = [&](FloodChunk& chunk) {
+        feetTasks.run([&] {
+            auto acc = mPhi.reader(surface);
+            chunk.feet.resize(chunk.ijk.size());
+            for (std::size_t i = 0; i < chunk.ijk.size(); ++i) chunk.feet[i] = footOf(acc, chunk.ijk[i], chunk.old[i]);
+        });
+    };
     auto visit = [&](const openvdb::Coord& ijk) __attribute__((always_inline)) {
         if (!queueOnce(ijk)) return;
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
@@ -263,85 +321,60 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
             return;
         }
         nearBits.set(l[0], l[1], l[2]);
-        near.push_back(ijk);
-        nearOld.push_back(old);
+        if (flooded.back().ijk.size() == kFloodChunk) {
+            takeFeet(flooded.back());
+            flooded.emplace_back();  // a deque's elements stay where they are: the tasks keep theirs
+        }
+        FloodChunk& last = flooded.back();
+        if (last.ijk.empty()) last.ijk.reserve(kFloodChunk), last.old.reserve(kFloodChunk);
+        last.ijk.push_back(ijk);
+        last.old.push_back(old);
     };
-    const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
-    for (int i = 0; i < 8; ++i) visit(base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1));
-    for (std::size_t next = 0; next < near.size(); ++next) {
-        const openvdb::Coord ijk = near[next];
-        for (int axis = 0; axis < 3; ++axis) {
-            for (int side = -1; side <= 1; side += 2) {
-                openvdb::Coord n = ijk;
-                n[axis] += side;
-                // Outside the box d >= widest: such a voxel would stop there anyway.
-                if (mBox.contains(n)) visit(n);
+    // Isolated: a thread waiting for the feet runs no other layer meanwhile, which would hold this one
+    // up (and use its thread's kept scratch, as taperAtRims() says).
+    tbb::this_task_arena::isolate([&] {
+        const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
+        for (int i = 0; i < 8; ++i) visit(base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1));
+        for (std::size_t c = 0; c < flooded.size(); ++c) {
+            // The last chunk grows while it is read; visit() may add a chunk, never move one.
+            for (std::size_t next = 0; next < flooded[c].ijk.size(); ++next) {
+                const openvdb::Coord ijk = flooded[c].ijk[next];
+                for (int axis = 0; axis < 3; ++axis) {
+                    for (int side = -1; side <= 1; side += 2) {
+                        openvdb::Coord n = ijk;
+                        n[axis] += side;
+                        // Outside the box d >= widest: such a voxel would stop there anyway.
+                        if (mBox.contains(n)) visit(n);
+                    }
+                }
             }
         }
-    }
-    // The feet, in parallel (each voxel's is its own; the order of mVoxels stays the flood's).
-    std::vector<Foot> feet(near.size());
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, near.size(), 512), [&](const tbb::blocked_range<std::size_t>& r) {
-        auto acc = mPhi.reader(surface);
-        for (std::size_t i = r.begin(); i != r.end(); ++i) feet[i] = footOf(acc, near[i], nearOld[i]);
+        takeFeet(flooded.back());
+        findUnder();  // while the last feet are taken
+        feetTasks.wait();
     });
-    // The objects' voxels under the new snow, so phi_D stays a distance through the old surface (left
-    // as they were, the object's skin stayed near zero under the snow, and OpenVDB's volume measure
-    // counted it as surface): those within the depth whose nearest face (read off phi_S) lies against
-    // a free voxel of the layer. The voxels of a wall nearer its other face keep their values: the
-    // layer never comes out on that face. Candidates: within ceil(reach / dx) voxels (any of the 26
-    // directions, a box dilation done axis by axis on bits, BoxBits.h) of a free voxel of the layer.
-    const int grow = int(std::ceil(reach / mDx));
-    const BoxBits candidates = nearBits.dilated(grow);
-    // Tested in parallel, then put in the sparse tree's order (that of the dilated mask this replaced),
-    // so the sums over mVoxels come out as they did.
-    struct Under { openvdb::Coord ijk; float old; Foot foot; };
-    tbb::enumerable_thread_specific<std::vector<Under>> found;
-    auto readers = [&] { return std::make_pair(mPhi.reader(surface), mObjects.reader(solid)); };
-    candidates.forEachSet(readers, [&](auto& task, int x, int y, int z) {
-        auto& [phiAcc, obj] = task;
-        auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
-        const openvdb::Coord ijk = mBox.lo.offsetBy(x, y, z);
-        const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
-        if (d >= widest || !isObject(ijk)) return;
-        const float old = phiAcc.getValue(ijk);
-        if (old < -depth) return;
-        const openvdb::Vec3d outward = gradient(obj, ijk);
-        if (outward.length() < 1e-9) return;
-        const openvdb::Vec3d n = outward / outward.length();
-        const double depth = -double(obj.getValue(ijk)) / mDx;
-        bool under = false;  // the first free voxel past the nearest face, along the normal, is the layer's
-        for (double past = 0.5; past <= 2.0 && !under; past += 0.5) {
-            const openvdb::Coord q = openvdb::Coord::round(ijk.asVec3d() + n * (depth + past));
-            if (isObject(q)) continue;
-            if (mBox.contains(q)) {
-                const openvdb::Coord l = local(q);
-                under = nearBits.test(l[0], l[1], l[2]);
-            }
-            break;
-        }
-        if (!under) return;
-        const Foot foot = footOf(phiAcc, ijk, old);
-        if (foot.stable > 0.0) found.local().push_back({ijk, old, foot});
-    });
-    std::vector<Under> under;
-    for (const auto& some : found) under.insert(under.end(), some.begin(), some.end());
-    found.clear();
     const std::vector<std::size_t> order = treeOrder(under, [](const Under& u) { return u.ijk; });
     // The free voxels first, in the flood's order, then the objects' under them in the tree's: sized
     // once (grown by doubling, the two lists took up to twice their size at a layer's peak).
-    std::size_t stable = 0;
-    for (const Foot& foot : feet) stable += foot.stable > 0.0;
+    std::size_t stable = 0, free = 0;
+    for (const FloodChunk& chunk : flooded) {
+        free += chunk.ijk.size();
+        for (const Foot& foot : chunk.feet) stable += foot.stable > 0.0;
+    }
     mVoxels.reserve(stable + under.size());
     std::vector<openvdb::Coord> rims;  // voxels near the surface whose foot is past the limit
-    rims.reserve(near.size() - stable);
-    for (std::size_t i = 0; i < near.size(); ++i) {
-        const Foot& foot = feet[i];
-        if (foot.stable > 0.0) mVoxels.push_back({near[i], nearOld[i], float(foot.distance), float(foot.stable), float(foot.slack)});
-        else rims.push_back(near[i]);
+    rims.reserve(free - stable);
+    for (FloodChunk& chunk : flooded) {
+        for (std::size_t i = 0; i < chunk.ijk.size(); ++i) {
+            const Foot& foot = chunk.feet[i];
+            if (foot.stable > 0.0) {
+                mVoxels.push_back({chunk.ijk[i], chunk.old[i], float(foot.distance), float(foot.stable), float(foot.slack)});
+            } else {
+                rims.push_back(chunk.ijk[i]);
+            }
+        }
+        chunk = FloodChunk();  // done with: free it now
     }
-    std::vector<Foot>().swap(feet);
-    std::vector<float>().swap(nearOld);
     for (const std::size_t i : order) {
         const Under& u = under[i];
         mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});

@@ -454,7 +454,7 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
     // below, which must give the same values bit for bit. Smallest first; the order among equal values
     // is free: with steps >= 0 and rounding monotone, the values are the least over all paths whatever
     // order ties are settled in (and whatever the cells' layout).
-    auto stepCost = [&](int k, float a, float b) { return steps[k] * 0.5f * (a + b); };
+    auto stepCost = [steps](int k, float a, float b) { return steps[k] * 0.5f * (a + b); };
     // A rim taper of maxHeight() or more limits no layer (forEachLowered takes the least of it and a
     // height of at most maxHeight()): the search stops there, leaving the voxels further in above it.
     if (tbb::this_task_arena::max_concurrency() > 1 && seeds.size() >= kParallelTaperSeeds) {
@@ -471,22 +471,25 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
                 tbb::enumerable_thread_specific<std::vector<std::size_t>> lowered;
                 tbb::parallel_for(tbb::blocked_range<std::size_t>(0, frontier.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
                     std::vector<std::size_t>& mine = lowered.local();
+                    auto&& taskCells = cells.view();
+                    const double maxHeight = mMaxHeight;
+                    const auto cost = stepCost;  // the task's own copy, kept in registers
                     for (std::size_t f = r.begin(); f != r.end(); ++f) {
                         const std::size_t at = frontier[f];
                         float h;
-                        __atomic_load(&cells[at].highest, &h, __ATOMIC_RELAXED);
-                        if (double(h) > mMaxHeight) continue;
-                        const float slack = cells[at].slack;
+                        __atomic_load(&taskCells[at].highest, &h, __ATOMIC_RELAXED);
+                        if (double(h) > maxHeight) continue;
+                        const float slack = taskCells[at].slack;
                         for (int k = 0; k < 26; ++k) {
-                            const std::size_t n = cells.neighbour(at, k);
-                            TaperCell& other = cells[n];
+                            const std::size_t n = taskCells.neighbour(at, k);
+                            TaperCell& other = taskCells[n];
                             float old;
                             __atomic_load(&other.highest, &old, __ATOMIC_RELAXED);
-                            if (!cells.isNode(n, old)) continue;
-                            float next = h + stepCost(k, slack, other.slack);
+                            if (!taskCells.isNode(n, old)) continue;
+                            float next = h + cost(k, slack, other.slack);
                             while (next < old) {
                                 if (__atomic_compare_exchange(&other.highest, &old, &next, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {
-                                    if (double(next) <= mMaxHeight && !__atomic_exchange_n(&queued[n], std::uint8_t(1), __ATOMIC_RELAXED)) {
+                                    if (double(next) <= maxHeight && !__atomic_exchange_n(&queued[n], std::uint8_t(1), __ATOMIC_RELAXED)) {
                                         mine.push_back(n);
                                     }
                                     break;

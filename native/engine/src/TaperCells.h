@@ -7,9 +7,11 @@
 
 #include <openvdb/openvdb.h>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <iterator>
 #include <memory>
 #include <new>
 #include <vector>
@@ -56,6 +58,23 @@ public:
     /// Whether the cell at @a at, whose highest reads @a highest, is a node.
     static bool isNode(std::size_t, float highest) { return highest >= 0.0f; }
     TaperCell& operator[](std::size_t at) { return mCells[at]; }
+    /// The cells for the parallel rounds' inner loop: the data and the offsets copied into a small
+    /// value that the loop keeps in registers (through the cells themselves, the compiler read the
+    /// vector's data pointer and each offset again after every atomic operation on a cell).
+    struct View
+    {
+        TaperCell* cells;
+        std::ptrdiff_t offsets[26];
+        std::size_t neighbour(std::size_t at, int k) const { return std::size_t(std::ptrdiff_t(at) + offsets[k]); }
+        static bool isNode(std::size_t, float highest) { return highest >= 0.0f; }
+        TaperCell& operator[](std::size_t at) const { return cells[at]; }
+    };
+    View view()
+    {
+        View v{mCells.data(), {}};
+        std::copy(std::begin(mOffsets), std::end(mOffsets), std::begin(v.offsets));
+        return v;
+    }
     /// A byte a cell for the parallel rounds, zeroed.
     std::uint8_t* queued()
     {
@@ -105,6 +124,9 @@ public:
     }
     bool isNode(std::size_t at, float) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
     TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
+    /// As TaperCellsByLines::view(): here the cells themselves (large boxes only, where a neighbour
+    /// across a block's face is computed anyway).
+    TaperCellsByBlocks& view() { return *this; }
     std::uint8_t* queued()
     {
         mQueued = callocArray<std::uint8_t>(mSlots.count());

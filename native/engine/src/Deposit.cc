@@ -51,25 +51,40 @@ openvdb::CoordBBox raisedVoxelBox(const DepositShape& shape, double margin, doub
 }
 
 /// Visit every voxel within @a margin of the deposit's sphere whose value the union with @a shape
-/// lowers, but those whose value is @a deepest or less: body(ijk, old, new), the new value no lower than
-/// -@a band.
+/// lowers, but those whose value is @a deepest or less and those whose old and new values are both
+/// @a highest or more: body(ijk, old, new), the new value no lower than -@a band.
 template<typename AccessorT, typename Body>
-void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, double deepest, const DepositShape& shape,
-                        Body&& body)
+void forEachRaisedVoxel(AccessorT& acc, double dx, float band, double margin, double deepest, double highest,
+                        const DepositShape& shape, Body&& body)
 {
     const double reach = shape.profile.r + margin;
     const openvdb::Vec3d c = shape.centre;
+    // Where the graph of F_s alone puts the new value at @a highest or more: shapeDistance()'s graph term,
+    // (z - F(d)) / sqrt(1 + F'(d)^2), is at least (z - F(0)) / sqrt(1 + (h / r)^2) above F's top.
+    const ShapeFunction& f = shape.profile;
+    const double steepest = f.r > 0.0 ? f.h / f.r : 0.0;
+    const double graphAbove = f(0.0) + highest * std::sqrt(1.0 + steepest * steepest);
     const openvdb::CoordBBox box = raisedVoxelBox(shape, margin, dx);
     const openvdb::Coord lo = box.min(), hi = box.max();
     openvdb::Coord ijk;
     for (ijk[0] = lo[0]; ijk[0] <= hi[0]; ++ijk[0]) {
         for (ijk[1] = lo[1]; ijk[1] <= hi[1]; ++ijk[1]) {
-            for (ijk[2] = lo[2]; ijk[2] <= hi[2]; ++ijk[2]) {
+            // Only the part of the z-line within the sphere (a voxel more either way, the exact test
+            // below decides): the box's corners, nearly half its voxels, were each visited to be left
+            // out.
+            const double wx = ijk[0] * dx - c[0], wy = ijk[1] * dx - c[1];
+            const double rest = reach * reach - (wx * wx + wy * wy);
+            if (rest < 0.0) continue;
+            const double half = std::sqrt(rest);
+            const int first = std::max(lo[2], int(std::floor((c[2] - half) / dx)) - 1);
+            const int last = std::min(hi[2], int(std::ceil((c[2] + half) / dx)) + 1);
+            for (ijk[2] = first; ijk[2] <= last; ++ijk[2]) {
                 const openvdb::Vec3d w = ijk.asVec3d() * dx - c;
                 const double d2 = w.lengthSqr();
                 if (d2 > reach * reach) continue;
                 const float old = acc.getValue(ijk);
                 if (double(old) <= deepest) continue;
+                if (double(old) >= highest && w.dot(shape.normal) >= graphAbove) continue;
                 // The shape's distance is at least the sphere's: most voxels are rejected on that alone.
                 const double sphere = std::sqrt(d2) - shape.profile.r;
                 if (sphere >= double(old)) continue;
@@ -133,7 +148,13 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     // the voxels a write does, and 0.7 times those a whole voxel's margin visited. Nor do the voxels half a
     // voxel or more inside, lowered or not (1.0 - 1.0): left out before their shape is computed, they
     // were half the sphere's voxels and most of a dry run's time.
-    forEachRaisedVoxel(acc, dx, surface.background(), measureMargin(dx), -0.5 * dx, shape, [&](const openvdb::Coord&, float old, float updated) {
+    // Nor those whose old and new values are both half a voxel or more out (0.0 - 0.0 too): the air
+    // above the shape's top, where the shape's distance (a square root and a division) was computed to
+    // add nothing; on the Figure 11 armadillo 14% of the sphere's voxels, a quarter of the shapes
+    // computed. The bound has a margin past half a voxel for the roundings (the new value is rounded
+    // to a float).
+    const double outside = 0.5 * dx * (1.0 + 1e-6);
+    forEachRaisedVoxel(acc, dx, surface.background(), measureMargin(dx), -0.5 * dx, outside, shape, [&](const openvdb::Coord&, float old, float updated) {
         added += insideFraction(updated, dx) - insideFraction(old, dx);
     });
     return added * dx * dx * dx;
@@ -145,7 +166,8 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     auto acc = surface.getConstAccessor();
     DepositPlan plan;
     // The new surface lies within r; its band within r + band.
-    forEachRaisedVoxel(acc, dx, surface.background(), surface.background(), -std::numeric_limits<double>::infinity(), shape,
+    forEachRaisedVoxel(acc, dx, surface.background(), surface.background(), -std::numeric_limits<double>::infinity(),
+                       std::numeric_limits<double>::infinity(), shape,
                        [&](const openvdb::Coord& ijk, float old, float updated) {
         plan.added += insideFraction(updated, dx) - insideFraction(old, dx);
         plan.writes.emplace_back(ijk, updated);

@@ -699,17 +699,40 @@ template<typename Store>
 DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) const
 {
     DepositPlan plan;
-    std::size_t lowered = 0;  // counted first: sized exactly, a plan's writes wait for their round
-    forEachLowered(0, mVoxels.size(), radius, alpha, height, [&](const Voxel&, float) { ++lowered; });
-    plan.writes.reserve(lowered);
+    // In parallel by measure()'s chunks: each chunk's lowered voxels counted, then written at their
+    // place in the flood's order (sized exactly: a plan's writes wait for their round); the volume
+    // summed in that order afterwards, so it is the serial sum. Isolated, as measure().
+    const std::size_t chunks = (mVoxels.size() + kMeasureChunk - 1) / kMeasureChunk;
+    std::vector<std::size_t> start(chunks + 1, 0);
     Store written(mBox);
-    forEachLowered(0, mVoxels.size(), radius, alpha, height, [&](const Voxel& v, float updated) {
-        plan.added += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
-        plan.writes.emplace_back(v.ijk, updated);
-        const std::size_t s = written.slot(v.ijk);
-        written.flags(s) = Written::kWritten;
-        written.value(s) = updated;
+    std::vector<double> added;
+    tbb::this_task_arena::isolate([&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t c = r.begin(); c != r.end(); ++c) {
+                std::size_t count = 0;
+                forEachLowered(c * kMeasureChunk, std::min(mVoxels.size(), (c + 1) * kMeasureChunk), radius, alpha, height,
+                               [&](const Voxel&, float) { ++count; });
+                start[c + 1] = count;
+            }
+        });
+        for (std::size_t c = 0; c < chunks; ++c) start[c + 1] += start[c];
+        plan.writes.resize(start[chunks]);
+        added.resize(start[chunks]);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t c = r.begin(); c != r.end(); ++c) {
+                std::size_t at = start[c];
+                forEachLowered(c * kMeasureChunk, std::min(mVoxels.size(), (c + 1) * kMeasureChunk), radius, alpha, height,
+                               [&](const Voxel& v, float updated) {
+                    added[at] = insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+                    plan.writes[at++] = {v.ijk, updated};
+                    const std::size_t s = written.slot(v.ijk);  // each voxel's own: no two tasks share one
+                    written.flags(s) = Written::kWritten;
+                    written.value(s) = updated;
+                });
+            }
+        });
     });
+    for (const double a : added) plan.added += a;
     marchAirAbove(plan, written);
     plan.added *= mDx * mDx * mDx;
     return plan;

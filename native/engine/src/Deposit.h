@@ -204,8 +204,9 @@ private:
         enum : std::uint8_t { kWritten = 1, kLoaded = 2, kOpenKnown = 4, kOpen = 8 };
     };
     /// By z-lines, as the box: a neighbour is a fixed stride away. Kept by the thread from one plan to
-    /// the next, up to kKeptScratchBytes (plan() never waits on TBB, so no other plan runs on the thread
-    /// meanwhile): a fresh one was page-faulted in by every plan, 8% of a Figure 10 layer's time.
+    /// the next, up to kKeptScratchBytes (plan() waits on TBB only in isolation, so no other plan runs
+    /// on the thread meanwhile): a fresh one was page-faulted in by every plan, 8% of a Figure 10
+    /// layer's time.
     class WrittenByLines : public Written
     {
     public:

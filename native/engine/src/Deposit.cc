@@ -288,8 +288,9 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
             auto& [phiAcc, obj] = task;
             auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
             const openvdb::Coord ijk = mBox.lo.offsetBy(x, y, z);
+            if (!isObject(ijk)) return;  // most candidates: before the distance's square root
             const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
-            if (d >= widest || !isObject(ijk)) return;
+            if (d >= widest) return;
             const float old = phiAcc.getValue(ijk);
             if (old < -depth) return;
             const openvdb::Vec3d outward = gradient(obj, ijk);

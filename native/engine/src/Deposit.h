@@ -275,8 +275,9 @@ private:
     static constexpr std::size_t kParallelTaperSeeds = 512;
     /// How far inside the limit slope (degrees) a layer may rise.
     static constexpr double kRimMarginDeg = 5.0;
+    /// Sets each voxel's rim from @a rims, the flood's voxels past the limit (DrapedLayerTaper.cc).
     void taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLayout layout);
-    /// The taper's search on @a cells (TaperCellsByLines or ByBlocks, Deposit.cc) from @a seeds among
+    /// The taper's search on @a cells (TaperCellsByLines or ByBlocks) from @a seeds among
     /// @a rims; sets each voxel's rim.
     template<typename Cells>
     void taperWith(Cells& cells, const std::vector<openvdb::Coord>& rims, const std::vector<openvdb::Coord>& seeds);

@@ -258,7 +258,6 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     BoxBits queued(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     mFlooded = BoxBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     mOpenAbove = BoxBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
-    BoxBits& nearBits = mFlooded;
     auto local = [&](const openvdb::Coord& ijk) { return ijk - mBox.lo; };
     auto queueOnce = [&](const openvdb::Coord& ijk) {
         const openvdb::Coord l = local(ijk);
@@ -277,7 +276,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     std::vector<Under> under;
     auto findUnder = [&] {
         const int grow = int(std::ceil(reach / mDx));
-        const BoxBits candidates = nearBits.dilated(grow);
+        const BoxBits candidates = mFlooded.dilated(grow);
         // Tested in parallel, then put in the sparse tree's order (that of the dilated mask this replaced),
         // so the sums over mVoxels come out as they did.
         tbb::enumerable_thread_specific<std::vector<Under>> found;
@@ -301,7 +300,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
                 if (isObject(q)) continue;
                 if (mBox.contains(q)) {
                     const openvdb::Coord l = local(q);
-                    beneath = nearBits.test(l[0], l[1], l[2]);
+                    beneath = mFlooded.test(l[0], l[1], l[2]);
                 }
                 break;
             }
@@ -322,11 +321,11 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     std::deque<FloodChunk> flooded;
     flooded.emplace_back();
     tbb::task_group feetTasks;
-    auto takeFeet = [&](FloodChunk& chunk) {
-        feetTasks.run([&] {
+    auto takeFeet = [&](FloodChunk& filled) {
+        feetTasks.run([this, &surface, &footOf, chunk = &filled] {
             auto acc = mPhi.reader(surface);
-            chunk.feet.resize(chunk.ijk.size());
-            for (std::size_t i = 0; i < chunk.ijk.size(); ++i) chunk.feet[i] = footOf(acc, chunk.ijk[i], chunk.old[i]);
+            chunk->feet.resize(chunk->ijk.size());
+            for (std::size_t i = 0; i < chunk->ijk.size(); ++i) chunk->feet[i] = footOf(acc, chunk->ijk[i], chunk->old[i]);
         });
     };
     auto visit = [&](const openvdb::Coord& ijk) __attribute__((always_inline)) {
@@ -334,14 +333,13 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
         if (d >= widest) return;
         const float old = phi.getValue(ijk);
-        if (old < -depth) return;
+        if (old < -depth || objectAt(ijk)) return;
         const openvdb::Coord l = local(ijk);
-        if (objectAt(ijk)) return;
         if (old > reach) {  // free air past the reach: where plan()'s march may go (marchAirAbove)
             mOpenAbove.set(l[0], l[1], l[2]);
             return;
         }
-        nearBits.set(l[0], l[1], l[2]);
+        mFlooded.set(l[0], l[1], l[2]);
         if (flooded.back().ijk.size() == kFloodChunk) {
             takeFeet(flooded.back());
             flooded.emplace_back();  // a deque's elements stay where they are: the tasks keep theirs
@@ -352,7 +350,7 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         last.old.push_back(old);
     };
     // Isolated: a thread waiting for the feet runs no other layer meanwhile, which would hold this one
-    // up (and use its thread's kept scratch, as taperAtRims() says).
+    // up.
     tbb::this_task_arena::isolate([&] {
         const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
         for (int i = 0; i < 8; ++i) visit(base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1));
@@ -492,7 +490,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
     // never updated and update nothing (queued, they cost a heap's push and pop each). The flood has
     // looked at every neighbour of its voxels and kept those that are such air (mOpenAbove: nothing is
     // written there yet), so for them the test is six bits; the objects' voxels under the layer are
-    // tested one neighbour at a time. (Tested so for all, the edges took a third of the march.)
+    // tested one neighbour at a time. (Tested so for all, the edges took a fifth of Figure 10's march.)
     NearestFirst queue;
     for (const auto& [ijk, v] : plan.writes) {
         const openvdb::Coord l = ijk - mBox.lo;
@@ -570,7 +568,7 @@ DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) co
     const std::size_t chunks = (mVoxels.size() + kMeasureChunk - 1) / kMeasureChunk;
     std::vector<std::size_t> start(chunks + 1, 0);
     Store written(mBox);
-    std::vector<double> added;
+    std::vector<double> gained;  // each write's change of the inside fraction
     tbb::this_task_arena::isolate([&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
             for (std::size_t c = r.begin(); c != r.end(); ++c) {
@@ -582,13 +580,13 @@ DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) co
         });
         for (std::size_t c = 0; c < chunks; ++c) start[c + 1] += start[c];
         plan.writes.resize(start[chunks]);
-        added.resize(start[chunks]);
+        gained.resize(start[chunks]);
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
             for (std::size_t c = r.begin(); c != r.end(); ++c) {
                 std::size_t at = start[c];
                 forEachLowered(c * kMeasureChunk, std::min(mVoxels.size(), (c + 1) * kMeasureChunk), radius, alpha, height,
                                [&](const Voxel& v, float updated) {
-                    added[at] = insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+                    gained[at] = insideFraction(updated, mDx) - insideFraction(v.old, mDx);
                     plan.writes[at++] = {v.ijk, updated};
                     const std::size_t s = written.slot(v.ijk);  // each voxel's own: no two tasks share one
                     written.flags(s) = Written::kWritten;
@@ -597,7 +595,7 @@ DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) co
             }
         });
     });
-    for (const double a : added) plan.added += a;
+    for (const double g : gained) plan.added += g;
     marchAirAbove(plan, written);
     plan.added *= mDx * mDx * mDx;
     return plan;

@@ -716,7 +716,10 @@ def test_a_wind_bake_stopped_after_frame_0_resumes_to_the_same_grids(tmp_path):
 
 # ---- SIGKILL at any moment of a bake: only whole frames, and a resume gives the same grids --------------
 
-KILL_CHAINS, KILLS_PER_CHAIN = 4, 5
+# Chains of up to KILLS_PER_CHAIN kills, each resumed by the next run, until KILLS_WANTED kills in all: a
+# run that finishes before its kill ends its chain (runs after it only resume at the last frame), so how
+# many chains that takes follows how fast the engine is, not the test (at most MAX_KILL_RUNS runs).
+KILLS_WANTED, KILLS_PER_CHAIN, MAX_KILL_RUNS = 20, 5, 60
 FRAME_NAME = re.compile(r"^snow_(\d{4})\.(json|vdb)$")
 
 
@@ -774,7 +777,8 @@ def test_a_bake_killed_at_any_moment_leaves_whole_frames_and_resumes_to_the_same
     assert proc.returncode == 0, proc.stderr
     rng = random.Random(20261215)
     counts, reached = collections.Counter(), []
-    for chain in range(KILL_CHAINS):
+    chain = 0
+    while counts["kills"] < KILLS_WANTED and counts["runs"] < MAX_KILL_RUNS:
         out, extra, straight_dir = tmp_path / f"cache{chain}", WIND if chain % 2 else (), \
             wind_bake if chain % 2 else straight_bake
         command = [sys.executable, "-m", "snowbuild", "run", SCENE, "--out", str(out), "--frames",
@@ -789,7 +793,7 @@ def test_a_bake_killed_at_any_moment_leaves_whole_frames_and_resumes_to_the_same
             counts["resumed"] += "resuming after frame" in stdout
             if proc.returncode == 0:
                 counts["finished before the kill"] += 1
-                continue
+                break
             assert proc.returncode == -signal.SIGKILL, stderr
             k, temporaries, vdb_only = check_whole_frames(out)
             counts["kills"] += 1
@@ -811,6 +815,7 @@ def test_a_bake_killed_at_any_moment_leaves_whole_frames_and_resumes_to_the_same
                 assert grid_bytes(f"{resumed}.wind.vdb") == grid_bytes(f"{straight}.wind.vdb"), f"wind {n} differs"
             with open(f"{resumed}.json") as a, open(f"{straight}.json") as b:
                 assert untimed(json.load(a)["statistics"]) == untimed(json.load(b)["statistics"]), n
+        chain += 1
     print(dict(counts), "last whole frame at each kill:", reached)
-    assert counts["kills"] >= 15 and counts["mid-write (a temporary left)"] >= 5
+    assert counts["kills"] >= KILLS_WANTED and counts["mid-write (a temporary left)"] >= 5
     assert counts["resumed"] >= 6

@@ -67,9 +67,9 @@ constexpr ReinitOptions kDepositReinit{3, ReinitStepping::Euler, kReinitReachVox
 constexpr ReinitOptions kLayerReinit{2, ReinitStepping::RungeKutta2, 8.0};
 
 /// Re-initializes (solves |grad phi| = 1 for) only the voxels a batch of deposits changed, grown by one
-/// voxel, that lie within a reach of the zero crossing. Keeps its scratch grid from call to call: a
-/// fresh grid's upper tree nodes are large zeroed tables, and allocating them for every buffer of
-/// deposits cost about a quarter of the work.
+/// voxel, that lie within a reach of the zero crossing: OpenVDB's LevelSetTracker::normalize steps,
+/// value for value, taken on phi_D's changed leaves in place (see MaskedReinitializer.cc for why not
+/// through the tracker).
 ///
 /// Why not the band's whole thickness: a deposit writes min(phi_D, d_shape), the union of two distance
 /// fields, which is a distance itself except near the seam where the two cross; and the few
@@ -89,7 +89,6 @@ public:
                            Interrupter* interrupter = nullptr, LeafBackup* backup = nullptr);
 
 private:
-    openvdb::FloatGrid::Ptr mLocal;
     ReinitOptions mOptions;
     float mReach;  ///< world units
 };

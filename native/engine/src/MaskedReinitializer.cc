@@ -45,18 +45,20 @@ public:
                 n[axis] += side * kDim;
                 const LeafT* next = tree.probeConstLeaf(n);
                 const float tile = next ? 0.0f : tree.getValue(n);
-                // The neighbour's Pad layers next to this leaf's face, past that face in the block.
+                const float* from = next ? next->buffer().data() : nullptr;
+                // The neighbour's Pad layers next to this leaf's face, past that face in the block; by
+                // runs of 8 along z where the face is not a z face.
                 for (int layer = 0; layer < Pad; ++layer) {
-                    const int from = side < 0 ? kDim - Pad + layer : layer;   // in the neighbour
-                    const int to = side < 0 ? layer - Pad : kDim + layer;     // in the block
+                    const int src = side < 0 ? kDim - Pad + layer : layer, dst = side < 0 ? layer - Pad : kDim + layer;
                     for (int u = 0; u < kDim; ++u) {
-                        for (int v = 0; v < kDim; ++v) {
-                            int src[3], dst[3];
-                            src[axis] = from, dst[axis] = to;
-                            src[(axis + 1) % 3] = dst[(axis + 1) % 3] = u;
-                            src[(axis + 2) % 3] = dst[(axis + 2) % 3] = v;
-                            at(dst[0], dst[1], dst[2]) = next ? next->getValue(LeafT::coordToOffset(openvdb::Coord(src[0], src[1], src[2]))) : tile;
+                        if (axis == 2) {
+                            for (int v = 0; v < kDim; ++v) at(u, v, dst) = from ? from[(u << 6) + (v << 3) + src] : tile;
+                            continue;
                         }
+                        float* row = axis == 0 ? &at(dst, u, 0) : &at(u, dst, 0);
+                        const int offset = axis == 0 ? (src << 6) + (u << 3) : (u << 6) + (src << 3);
+                        if (from) std::copy_n(from + offset, kDim, row);
+                        else std::fill_n(row, kDim, tile);
                     }
                 }
             }

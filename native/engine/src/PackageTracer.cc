@@ -182,14 +182,18 @@ bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, Surfa
     const Vec3d e1 = anyPerpendicular(n), e2 = n.cross(e1);
     const int samples = std::clamp(int(std::ceil(2.0 * M_PI * r / dx)), 12, 64);
     const double tolerance = 1e-3 * dx;
+    // The boundary circle about its centre, once: the inward moves only shift it (its sines and cosines,
+    // taken again in every move, were a tenth of a Hold deposit's search for a wider domain).
+    Vec3d ring[64];
+    for (int k = 0; k < samples; ++k) {
+        const double a = 2.0 * M_PI * k / samples;
+        ring[k] = (e1 * std::cos(a) + e2 * std::sin(a)) * r;
+    }
     Vec3d xi = xs;
     bool inside = false;
     for (int iteration = 0; iteration < 64 && !inside; ++iteration) {
         double dmax = -1e30;
-        for (int k = 0; k < samples; ++k) {
-            const double a = 2.0 * M_PI * k / samples;
-            dmax = std::max(dmax, probe.value(xi + (e1 * std::cos(a) + e2 * std::sin(a)) * r));
-        }
+        for (int k = 0; k < samples; ++k) dmax = std::max(dmax, probe.value(xi + ring[k]));
         if (dmax <= tolerance) inside = true;
         else xi -= n * dmax;
         if ((xs - xi).length() >= r) return false;  // the second test below would fail: stop early

@@ -206,6 +206,19 @@ struct ChangedVoxels
         deposits.setTransform(surface.transform().copy());
         layers.setTransform(surface.transform().copy());
     }
+
+    /// Emptied for the next buffer, their upper nodes kept for it: cleared, each buffer made them again
+    /// (zeroed tables of pointers, 256 kB the topmost), and on the slab scene their zeroing and page
+    /// faults took a twentieth of the frames.
+    void empty()
+    {
+        for (openvdb::MaskTree* tree : {&deposits.tree(), &layers.tree()}) {
+            std::vector<openvdb::MaskTree::LeafNodeType*> leaves;
+            tree->stealNodes(leaves, false, false);
+            for (auto* leaf : leaves) delete leaf;
+        }
+    }
+
     openvdb::MaskGrid deposits, layers;
 };
 
@@ -603,8 +616,7 @@ FrameStats Simulation::runFrameOn(LeafBackup* backup, Interrupter* interrupter)
                 std::int64_t(reinitialize(*work, changed.deposits, interrupter, backup));
             run.stats.reinitVoxels += reinitialized;
             unseen += reinitialized;
-            changed.layers.clear();
-            changed.deposits.clear();
+            changed.empty();
             pending = 0;
             ++run.stats.batches;
             run.stats.timeReinit += stage.lap();

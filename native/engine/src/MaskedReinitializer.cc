@@ -3,7 +3,6 @@
 #include "FaceDilation.h"
 
 #include <openvdb/math/Operators.h>
-#include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 
 #include <tbb/blocked_range.h>
@@ -87,7 +86,8 @@ private:
 };
 
 /// Switch off the voxels of @a mask where |phi| > @a reach, leaf by leaf in parallel (values only; the
-/// topology stays, so no two tasks touch one node).
+/// topology stays, so no two tasks touch one node, and the leaves left empty stay too: the caller skips
+/// them, and the mask is emptied for the next buffer anyway).
 void keepNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi, float reach)
 {
     if (!(reach < std::numeric_limits<float>::max())) return;
@@ -102,7 +102,6 @@ void keepNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi
             if (leaf.isValueOn(i) && std::abs(values->getValue(i)) > reach) leaf.setValueOff(i);
         }
     });
-    openvdb::tools::pruneInactive(mask);
 }
 
 /// The masked voxels of one leaf of phi_D and the buffer a step writes their new values into.
@@ -176,7 +175,7 @@ MaskedReinitializer::MaskedReinitializer(const openvdb::FloatGrid& surface, cons
 std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed,
                                             Interrupter* interrupter, LeafBackup* backup)
 {
-    if (changed.tree().empty()) return 0;
+    if (!changed.tree().cbeginLeaf()) return 0;  // no leaf, so no voxel (its upper nodes may be kept)
     // Upwind differences of the changed voxels' neighbours change too.
     dilateFacesOnce(changed.tree());
     changed.tree().topologyIntersection(surface.tree());

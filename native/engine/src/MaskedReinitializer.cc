@@ -144,7 +144,14 @@ void eulerStep(const openvdb::FloatTree& tree, std::vector<MaskedLeaf>& leaves, 
         }
     });
     throwIfCanceled(interrupter);
-    for (MaskedLeaf& m : leaves) m.leaf->swap(m.next);
+    // The values swapped, not the buffers: accessors cache a leaf's buffer pointer, and one cached
+    // before this step would go on reading the old buffer (freed with the scratch).
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, leaves.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            float* values = leaves[i].leaf->buffer().data();
+            std::swap_ranges(values, values + LeafT::SIZE, leaves[i].next.data());
+        }
+    });
 }
 
 /// LevelSetTracker::normalize's steps on the masked voxels of phi_D itself: @a steps forward-Euler steps

@@ -115,7 +115,7 @@ struct MaskedLeaf
 /// One forward-Euler step of |grad phi| = 1 on the masked voxels, LevelSetTracker's Normalizer::eval to
 /// the letter (the same OpenVDB operators on the same values, so the same floats): the new values go
 /// into each leaf's next buffer, blended as @a alpha * next + (1 - alpha) * the step (alpha 0: the step
-/// alone), and the buffers are then swapped in. Every step reads only the values before it, so the
+/// alone), and are then swapped with the leaf's own. Every step reads only the values before it, so the
 /// result does not depend on the order or the threads.
 template<openvdb::math::BiasedGradientScheme Scheme>
 void eulerStep(const openvdb::FloatTree& tree, std::vector<MaskedLeaf>& leaves, float dt, float invDx, float alpha,
@@ -194,7 +194,7 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     // and a halo for its stencil (new leaves, page-faulted in on every call), its results were copied
     // back, and it read each voxel's stencil through an accessor. The steps here are its own, value for
     // value: the paper scenes' snow is bit for bit the tracker's. A buffer of 128 deposits on level
-    // ground (BM_ReinitializeChanged) took 11.9 ms through the tracker and takes 1.7 ms so.
+    // ground (BM_ReinitializeChanged) took 11.9 ms through the tracker and takes 1.3 ms so.
     std::vector<MaskedLeaf> leaves;
     leaves.reserve(changed.tree().leafCount());
     for (auto it = changed.tree().cbeginLeaf(); it; ++it) {

@@ -183,7 +183,7 @@ bool findDepositSite(const Vec3d& xs, const Vec3d& n, double r, double dx, Surfa
     const int samples = std::clamp(int(std::ceil(2.0 * M_PI * r / dx)), 12, 64);
     const double tolerance = 1e-3 * dx;
     // The boundary circle about its centre, once: the inward moves only shift it (its sines and cosines,
-    // taken again in every move, were a tenth of a Hold deposit's search for a wider domain).
+    // taken again in every move, were a quarter of Hold's search for wider domains on the slab scene).
     Vec3d ring[64];
     for (int k = 0; k < samples; ++k) {
         const double a = 2.0 * M_PI * k / samples;

@@ -85,21 +85,25 @@ private:
     float mValues[kSide * kSide * kSide];
 };
 
-/// Switch off the voxels of @a mask where |phi| > @a reach, leaf by leaf in parallel (values only; the
-/// topology stays, so no two tasks touch one node, and the leaves left empty stay too: the caller skips
-/// them, and the mask is emptied for the next buffer anyway).
-void keepNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi, float reach)
+/// Keep on only the voxels of @a mask where @a phi is active (its topology's intersection) and |phi| <=
+/// @a reach, leaf by leaf in parallel (values only; the topology stays, so no two tasks touch one node,
+/// and the leaves left empty stay too: the caller skips them, and the mask is emptied for the next
+/// buffer anyway). One pass for both: the tree's topologyIntersection, serial, took as long as the rest
+/// of this pass on the slab scene.
+void keepActiveNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi, float reach)
 {
-    if (!(reach < std::numeric_limits<float>::max())) return;
+    const bool anyReach = !(reach < std::numeric_limits<float>::max());
     openvdb::tree::LeafManager<openvdb::MaskTree> leaves(mask);
     leaves.foreach([&](openvdb::MaskTree::LeafNodeType& leaf, std::size_t) {
         const openvdb::FloatTree::LeafNodeType* values = phi.probeConstLeaf(leaf.origin());
-        if (!values) {
-            leaf.setValuesOff();
+        if (!values) {  // a tile: no voxel of it is re-initialized (an active one only where any reach goes)
+            if (!(anyReach && phi.isValueOn(leaf.origin()))) leaf.setValuesOff();
             return;
         }
         for (openvdb::Index i = 0; i < openvdb::MaskTree::LeafNodeType::SIZE; ++i) {
-            if (leaf.isValueOn(i) && std::abs(values->getValue(i)) > reach) leaf.setValueOff(i);
+            if (leaf.isValueOn(i) && (!values->isValueOn(i) || (!anyReach && std::abs(values->getValue(i)) > reach))) {
+                leaf.setValueOff(i);
+            }
         }
     });
 }
@@ -185,8 +189,7 @@ std::size_t MaskedReinitializer::operator()(openvdb::FloatGrid& surface, openvdb
     if (!changed.tree().cbeginLeaf()) return 0;  // no leaf, so no voxel (its upper nodes may be kept)
     // Upwind differences of the changed voxels' neighbours change too.
     dilateFacesOnce(changed.tree());
-    changed.tree().topologyIntersection(surface.tree());
-    keepNearZeroCrossing(changed.tree(), surface.tree(), mReach);
+    keepActiveNearZeroCrossing(changed.tree(), surface.tree(), mReach);
     const std::size_t voxels = changed.tree().activeVoxelCount();
 
     // On phi_D itself, only the changed leaves double-buffered. LevelSetTracker::normalize(mask) walks

@@ -88,7 +88,7 @@ private:
 /// Keep on only the voxels of @a mask where @a phi is active (its topology's intersection) and |phi| <=
 /// @a reach, leaf by leaf in parallel (values only; the topology stays, so no two tasks touch one node,
 /// and the leaves left empty stay too: the caller skips them, and the mask is emptied for the next
-/// buffer anyway). One pass for both: the tree's topologyIntersection, serial, took as long as the rest
+/// buffer anyway). One pass for both: the tree's topologyIntersection, serial, took longer than the rest
 /// of this pass on the slab scene.
 void keepActiveNearZeroCrossing(openvdb::MaskTree& mask, const openvdb::FloatTree& phi, float reach)
 {

@@ -424,24 +424,31 @@ void DrapedLayer::forEachLowered(std::size_t begin, std::size_t end, double radi
     }
 }
 
+template<typename Body>
+void DrapedLayer::forEachChunk(Body&& body) const
+{
+    const std::size_t chunks = chunkCount();
+    tbb::this_task_arena::isolate([&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t c = r.begin(); c != r.end(); ++c) {
+                body(c, c * kMeasureChunk, std::min(mVoxels.size(), (c + 1) * kMeasureChunk));
+            }
+        });
+    });
+}
+
 double DrapedLayer::measure(double radius, double alpha, double height) const
 {
     // In parallel by fixed chunks of the voxels, their sums added in order: the same sum on any number
     // of threads (and, for a layer of one chunk, the serial sum). Serial, a layer's two or three
     // measures took a tenth of its time on one thread while the other waited.
-    const std::size_t chunks = (mVoxels.size() + kMeasureChunk - 1) / kMeasureChunk;
-    std::vector<double> partial(chunks, 0.0);
-    tbb::this_task_arena::isolate([&] {  // no other layer on this thread meanwhile (taperAtRims' scratch)
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-            for (std::size_t c = r.begin(); c != r.end(); ++c) {
-                const std::size_t end = std::min(mVoxels.size(), (c + 1) * kMeasureChunk);
-                double sum = 0.0;  // summed here, stored once: neighbouring chunks share a cache line
-                forEachLowered(c * kMeasureChunk, end, radius, alpha, height, [&](const Voxel& v, float updated) {
-                    sum += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
-                });
-                partial[c] = sum;
-            }
+    std::vector<double> partial(chunkCount(), 0.0);
+    forEachChunk([&](std::size_t c, std::size_t begin, std::size_t end) {
+        double sum = 0.0;  // summed here, stored once: neighbouring chunks share a cache line
+        forEachLowered(begin, end, radius, alpha, height, [&](const Voxel& v, float updated) {
+            sum += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
         });
+        partial[c] = sum;
     });
     double added = 0.0;
     for (const double sum : partial) added += sum;
@@ -564,35 +571,26 @@ DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) co
     DepositPlan plan;
     // In parallel by measure()'s chunks: each chunk's lowered voxels counted, then written at their
     // place in the flood's order (sized exactly: a plan's writes wait for their round); the volume
-    // summed in that order afterwards, so it is the serial sum. Isolated, as measure().
-    const std::size_t chunks = (mVoxels.size() + kMeasureChunk - 1) / kMeasureChunk;
+    // summed in that order afterwards, so it is the serial sum.
+    const std::size_t chunks = chunkCount();
     std::vector<std::size_t> start(chunks + 1, 0);
     Store written(mBox);
-    std::vector<double> gained;  // each write's change of the inside fraction
-    tbb::this_task_arena::isolate([&] {
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-            for (std::size_t c = r.begin(); c != r.end(); ++c) {
-                std::size_t count = 0;
-                forEachLowered(c * kMeasureChunk, std::min(mVoxels.size(), (c + 1) * kMeasureChunk), radius, alpha, height,
-                               [&](const Voxel&, float) { ++count; });
-                start[c + 1] = count;
-            }
-        });
-        for (std::size_t c = 0; c < chunks; ++c) start[c + 1] += start[c];
-        plan.writes.resize(start[chunks]);
-        gained.resize(start[chunks]);
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, chunks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
-            for (std::size_t c = r.begin(); c != r.end(); ++c) {
-                std::size_t at = start[c];
-                forEachLowered(c * kMeasureChunk, std::min(mVoxels.size(), (c + 1) * kMeasureChunk), radius, alpha, height,
-                               [&](const Voxel& v, float updated) {
-                    gained[at] = insideFraction(updated, mDx) - insideFraction(v.old, mDx);
-                    plan.writes[at++] = {v.ijk, updated};
-                    const std::size_t s = written.slot(v.ijk);  // each voxel's own: no two tasks share one
-                    written.flags(s) = Written::kWritten;
-                    written.value(s) = updated;
-                });
-            }
+    forEachChunk([&](std::size_t c, std::size_t begin, std::size_t end) {
+        std::size_t count = 0;
+        forEachLowered(begin, end, radius, alpha, height, [&](const Voxel&, float) { ++count; });
+        start[c + 1] = count;
+    });
+    for (std::size_t c = 0; c < chunks; ++c) start[c + 1] += start[c];
+    plan.writes.resize(start[chunks]);
+    std::vector<double> gained(start[chunks]);  // each write's change of the inside fraction
+    forEachChunk([&](std::size_t c, std::size_t begin, std::size_t end) {
+        std::size_t at = start[c];
+        forEachLowered(begin, end, radius, alpha, height, [&](const Voxel& v, float updated) {
+            gained[at] = insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+            plan.writes[at++] = {v.ijk, updated};
+            const std::size_t s = written.slot(v.ijk);  // each voxel's own: no two tasks share one
+            written.flags(s) = Written::kWritten;
+            written.value(s) = updated;
         });
     });
     for (const double g : gained) plan.added += g;

@@ -287,6 +287,11 @@ private:
     /// measure() sums the voxels by chunks of this many, in parallel (its sums are the same on any number
     /// of threads): a Figure 10 layer holds 39,000 voxels on average, a Figure 9 layer 3,500.
     static constexpr std::size_t kMeasureChunk = 4096;
+    /// body(chunk, begin, end) for each chunk of kMeasureChunk of mVoxels, in parallel and isolated (a
+    /// thread waiting here runs no other layer, which would reuse its thread's kept scratch).
+    template<typename Body>
+    void forEachChunk(Body&& body) const;
+    std::size_t chunkCount() const { return (mVoxels.size() + kMeasureChunk - 1) / kMeasureChunk; }
     template<typename Store> DepositPlan planWith(double radius, double alpha, double height) const;
     template<typename Store> void marchAirAbove(DepositPlan& plan, Store& written) const;
 

@@ -312,11 +312,23 @@ void WindField::resetFixedFaces()
     });
 }
 
+bool WindField::outsideDomain(const Vec3d& g) const
+{
+    for (int a = 0; a < 3; ++a) {
+        if (g[a] < 0.0 || g[a] > mN[a]) return true;
+    }
+    return false;
+}
+
 double WindField::component(int axis, const Vec3d& p) const
 {
-    Vec3d g = (p - mOrigin) / mH;
+    const Vec3d g = (p - mOrigin) / mH;
+    return outsideDomain(g) ? mWind[axis] : interpolate(axis, g);
+}
+
+double WindField::interpolate(int axis, Vec3d g) const
+{
     for (int a = 0; a < 3; ++a) {
-        if (g[a] < 0.0 || g[a] > mN[a]) return mWind[axis];  // outside the domain: the global wind
         if (a != axis) g[a] -= 0.5;
     }
     const int n[3] = {mN[0] + (axis == 0), mN[1] + (axis == 1), mN[2] + (axis == 2)};
@@ -330,17 +342,23 @@ double WindField::component(int axis, const Vec3d& p) const
     // Faces inside a solid (between two solid cells) carry nothing meaningful: leaving them out keeps
     // the air sliding along a wall (free slip) instead of slowing to zero a cell away from it. A face a
     // thin solid closes stays in: its zero is the wall's own no-through-flow.
-    const std::vector<float>& f = mFace[axis];
-    const std::vector<std::uint8_t>& buried = mBuried[axis];
+    // The eight faces lie at fixed strides from the first and each weight is a product of two per-axis
+    // tables: the advection samples four times per face and per step (component() was 40% of Figure
+    // 12's first solve), and the same products and sums in the same order give the same velocity.
+    const double w[3][2] = {{1 - t[0], t[0]}, {1 - t[1], t[1]}, {1 - t[2], t[2]}};
+    const std::size_t strideY = std::size_t(n[0]), strideZ = std::size_t(n[0]) * std::size_t(n[1]);
+    const std::size_t first = std::size_t(i0[2]) * strideZ + std::size_t(i0[1]) * strideY + std::size_t(i0[0]);
+    const float* f = mFace[axis].data();
+    const std::uint8_t* buried = mBuried[axis].data();
     double sum = 0.0, weights = 0.0;
+#pragma GCC unroll 8
     for (int corner = 0; corner < 8; ++corner) {
-        const int d[3] = {corner & 1, (corner >> 1) & 1, (corner >> 2) & 1};
-        const int i = i0[0] + d[0], j = i0[1] + d[1], k = i0[2] + d[2];
-        const std::size_t index = faceIndex(axis, i, j, k);
+        const int dx = corner & 1, dy = (corner >> 1) & 1, dz = (corner >> 2) & 1;
+        const std::size_t index = first + std::size_t(dx) + dy * strideY + dz * strideZ;
         if (buried[index]) continue;
-        const double w = (d[0] ? t[0] : 1 - t[0]) * (d[1] ? t[1] : 1 - t[1]) * (d[2] ? t[2] : 1 - t[2]);
-        sum += w * f[index];
-        weights += w;
+        const double weight = w[0][dx] * w[1][dy] * w[2][dz];
+        sum += weight * f[index];
+        weights += weight;
     }
     return weights > 1e-12 ? sum / weights : 0.0;
 }
@@ -357,7 +375,10 @@ bool WindField::insideSolid(int axis, int i, int j, int k) const
 
 Vec3d WindField::velocity(const Vec3d& p) const
 {
-    return Vec3d(component(0, p), component(1, p), component(2, p));
+    // The grid position once for the three components (the divisions were a good part of their time).
+    const Vec3d g = (p - mOrigin) / mH;
+    if (outsideDomain(g)) return mWind;
+    return Vec3d(interpolate(0, g), interpolate(1, g), interpolate(2, g));
 }
 
 struct WindField::SolveScratch

@@ -121,6 +121,12 @@ private:
     const _internal::PressureSystem& pressureSystem();
     void resetFixedFaces();
     double component(int axis, const openvdb::Vec3d& p) const;
+    /// Whether grid position @a g (in cells from the origin) lies outside the domain, where the wind is
+    /// the global wind.
+    bool outsideDomain(const openvdb::Vec3d& g) const;
+    /// Component @a axis at grid position @a g inside the domain: trilinear over the faces that are not
+    /// buried in a solid.
+    double interpolate(int axis, openvdb::Vec3d g) const;
     /// The vectors one solve()'s advections and projections reuse, so each call neither allocates nor
     /// zeroes (page faults and memset were a quarter of Figure 12's first solve).
     struct SolveScratch;

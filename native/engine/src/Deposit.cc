@@ -176,13 +176,40 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
 
 openvdb::CoordBBox applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan, LeafBackup* backup)
 {
+    using LeafT = openvdb::FloatTree::LeafNodeType;
+    using MaskLeafT = openvdb::MaskTree::LeafNodeType;
     auto acc = surface.getAccessor();
     auto mask = changed.getAccessor();
     openvdb::CoordBBox written;
+    // A plan's writes come leaf after leaf (z-lines of its box, or a layer's voxels in tree order): each
+    // run of them looks its two leaves up once and writes their buffers, instead of walking both trees
+    // down for every voxel (the writes are serial, between rounds of plans made side by side, and the
+    // walks took most of their time). Where a voxel has no leaf yet (a tile), setValue() decides as it
+    // always did whether to make one: the trees come out the same.
+    openvdb::Coord origin = openvdb::Coord::max();
+    LeafT* leaf = nullptr;
+    MaskLeafT* maskLeaf = nullptr;
     for (const auto& [ijk, value] : plan.writes) {
-        if (backup) backup->keep(ijk);
-        acc.setValue(ijk, value);
-        mask.setValueOn(ijk);
+        const openvdb::Coord o = ijk & ~openvdb::Coord::ValueType(LeafT::DIM - 1);
+        if (o != origin) {
+            origin = o;
+            if (backup) backup->keep(ijk);
+            leaf = acc.probeLeaf(ijk);
+            maskLeaf = mask.probeLeaf(ijk);
+        }
+        const openvdb::Index offset = LeafT::coordToOffset(ijk);
+        if (leaf) {
+            leaf->setValueOn(offset, value);
+        } else {
+            acc.setValue(ijk, value);
+            leaf = acc.probeLeaf(ijk);
+        }
+        if (maskLeaf) {
+            maskLeaf->setValueOn(offset);
+        } else {
+            mask.setValueOn(ijk);
+            maskLeaf = mask.probeLeaf(ijk);
+        }
         written.expand(ijk);
     }
     return written;

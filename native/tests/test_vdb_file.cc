@@ -6,6 +6,7 @@
 
 #include "FileOutBuf.h"
 #include "ImageStreamBuf.h"
+#include "MemoryOutBuf.h"
 
 #include <openvdb/io/Archive.h>
 
@@ -95,6 +96,56 @@ TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
                                     std::string::npos) == 0) << "buffer " << bufferBytes;
         std::filesystem::remove(path);
     }
+}
+
+// A small archive is made in memory (MemoryOutBuf, which the writer seeks back in as in a file) before it
+// is written: the same bytes as a string stream's, UUID aside.
+TEST(VdbFile, AnArchiveMadeInMemoryIsTheStringStreamsBytes)
+{
+    initializeOpenVdb();
+    auto grid = unitBox(0.05);
+    auto other = grid->deepCopy();
+    other->setName("other");
+    const openvdb::GridPtrVec grids{grid, other};
+    std::ostringstream expected(std::ios::out | std::ios::binary);
+    SeekableArchive().writeTo(expected, grids);
+    _internal::MemoryOutBuf image(16);  // grows from a reserve far below the archive
+    {
+        std::ostream os(&image);
+        SeekableArchive().writeTo(os, grids);
+        EXPECT_TRUE(bool(os));
+    }
+    const std::vector<char> bytes = image.release();
+    const std::string& want = expected.str();
+    ASSERT_EQ(bytes.size(), want.size());
+    constexpr std::size_t kUuidAt = 21, kUuidLength = 36;
+    EXPECT_EQ(std::string(bytes.data(), kUuidAt), want.substr(0, kUuidAt));
+    EXPECT_EQ(std::string(bytes.data() + kUuidAt + kUuidLength, bytes.size() - kUuidAt - kUuidLength),
+              want.substr(kUuidAt + kUuidLength));
+    EXPECT_TRUE(image.bytes().empty());
+}
+
+// Grids taking more memory than an archive made in memory may (32 MB) are written as they are archived
+// and read back grid by grid; smaller ones are compared byte for byte. Both read back the same values.
+TEST(VdbFile, LargeAndSmallFramesBothWriteAndReadBack)
+{
+    initializeOpenVdb();
+    const auto path = (std::filesystem::temp_directory_path() / "snow_large_small.vdb").string();
+    for (const int side : {40, 240}) {  // 0.25 MB and 55 MB of leaves
+        auto grid = openvdb::FloatGrid::create(1.0f);
+        grid->setName("dense");
+        grid->tree().denseFill(openvdb::CoordBBox(openvdb::Coord(0), openvdb::Coord(side - 1)), 0.5f, true);
+        grid->tree().setValue(openvdb::Coord(side / 2), -2.0f);
+        EXPECT_EQ(grid->memUsage() > (openvdb::Index64(32) << 20), side == 240);  // which way it is written
+        writeVdbAtomic(path, {grid}, openvdb::MetaMap());
+        const auto back = readVdb(path);
+        ASSERT_EQ(back.grids.size(), 1u) << side;
+        auto read = openvdb::gridPtrCast<openvdb::FloatGrid>(back.grids[0]);
+        EXPECT_EQ(read->activeVoxelCount(), openvdb::Index64(side) * side * side) << side;
+        EXPECT_EQ(read->tree().getValue(openvdb::Coord(side / 2)), -2.0f) << side;
+        EXPECT_EQ(read->tree().getValue(openvdb::Coord(1)), 0.5f) << side;
+    }
+    std::filesystem::remove(path);
 }
 
 TEST(VdbFile, AFileReadsTheSameWholeInMemoryAsThroughAFileBuffer)

@@ -4,6 +4,7 @@
 
 #include "FileOutBuf.h"
 #include "ImageStreamBuf.h"
+#include "MemoryOutBuf.h"
 
 #include <openvdb/io/Archive.h>
 #include <openvdb/io/GridDescriptor.h>
@@ -89,6 +90,42 @@ std::size_t writeArchive(int fd, const openvdb::GridPtrVec& grids, const openvdb
     if (!buffer.finish()) throw FileError("cannot write '" + temporary + "': " + systemReason(buffer.error()));
     if (!os) throw FileError("cannot write '" + temporary + "': the stream failed; check the disk");
     return std::size_t(buffer.size());
+}
+
+/// Archives of grids taking up to this much memory are made in memory first (their bytes then known, the
+/// file's bytes read back are compared with them); larger ones are written as they are made (FileOutBuf).
+/// The archive and the file's image read back are each a fraction of it (compressed values): a frame of
+/// the slab scene (880,000 voxels in its three grids) takes 14 MB in memory, 2.2 MB on disk.
+constexpr openvdb::Index64 kArchiveInMemoryBytes = openvdb::Index64(32) << 20;
+
+bool archiveFitsInMemory(const openvdb::GridPtrVec& grids)
+{
+    openvdb::Index64 bytes = 0;
+    for (const auto& grid : grids) bytes += grid ? grid->memUsage() : 0;
+    return bytes <= kArchiveInMemoryBytes;
+}
+
+/// OpenVDB's archive of @a grids, made in memory, then written to @a fd (the temporary @a temporary, for
+/// @a path); returns its bytes.
+std::vector<char> writeArchiveImage(int fd, const openvdb::GridPtrVec& grids, const openvdb::MetaMap& meta,
+                                    const std::string& path, const std::string& temporary)
+{
+    MemoryOutBuf image(std::size_t(kArchiveInMemoryBytes / 8));
+    {
+        std::ostream os(&image);
+        try {
+            SeekableArchive().writeTo(os, grids, meta);
+        } catch (const std::exception& e) {
+            throw FileError("cannot write '" + path + "': " + e.what());
+        }
+        if (!os) throw FileError("cannot write '" + path + "': the archive could not be made in memory");
+    }
+    std::vector<char> bytes = image.release();
+    FileOutBuf out(fd);
+    if (out.sputn(bytes.data(), std::streamsize(bytes.size())) != std::streamsize(bytes.size()) || !out.finish()) {
+        throw FileError("cannot write '" + temporary + "': " + systemReason(out.error() ? out.error() : EIO));
+    }
+    return bytes;
 }
 
 // ---- Reading a file of unknown origin in bounded memory and time --------------------------------------
@@ -246,6 +283,14 @@ public:
 
     std::uint64_t size() const { return mSize; }
     const openvdb::MetaMap::Ptr& metadata() const { return mMeta; }
+    /// How many grids the file describes (their descriptors read, their positions within the file).
+    std::size_t gridCount() const { return mEntries.size(); }
+    /// Whether the file, read whole, holds exactly @a bytes.
+    bool holds(const std::vector<char>& bytes) const
+    {
+        return !mFile.is_open() && mImage.size() == bytes.size() &&
+               std::memcmp(mImage.data(), bytes.data(), bytes.size()) == 0;
+    }
 
     /// Read every grid, refusing first (ResourceLimit) when the grids' statistics claim more than
     /// @a memoryBudgetBytes in all.
@@ -414,6 +459,23 @@ void verifyWritten(const std::string& path, std::size_t size, std::size_t gridCo
     }
 }
 
+// The bytes on disk are exactly @a image, the archive meant, and describe its grids (header and grid
+// descriptors read with the reader a later resume uses, every grid's positions within the file).
+// Stronger than reading the grids back, which cannot tell a changed value from the one meant.
+void verifyWrittenImage(const std::string& path, const std::vector<char>& image, std::size_t gridCount)
+{
+    struct stat st{};
+    if (::lstat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode) || std::size_t(st.st_size) != image.size()) {
+        throw FileError("'" + path + "' did not reach the disk whole (" + std::to_string(st.st_size) + " of " +
+                        std::to_string(image.size()) + " bytes); free disk space and try again");
+    }
+    const std::size_t imageBytes = std::max(VdbReadOptions().imageBytes, image.size());
+    const bool same = readBounded(path, imageBytes, [&](BoundedVdbReader& reader) {
+        return reader.holds(image) && reader.gridCount() == gridCount;
+    });
+    if (!same) throw FileError("'" + path + "' does not read back as written (its bytes differ); check the disk");
+}
+
 void syncDirectory(const std::filesystem::path& dir)
 {
     const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -441,12 +503,25 @@ void writeVdbAtomic(const std::string& path, const openvdb::GridPtrVec& grids, c
     const std::string temporary = path + ".tmp" + std::to_string(::getpid());
     int fd = _internal::createExclusive(temporary);
     try {
-        const std::size_t size = _internal::writeArchive(fd, grids, fileMeta, path, temporary);
+        // A small archive is made in memory and its bytes compared with the file's; a large one is written
+        // as it is made, and its grids read back one at a time (peak memory: a 512^3 frame is 106 MB).
+        // Reading back every grid took a third of a small frame's write, on the core the next frame runs on.
+        std::vector<char> image;
+        std::size_t size = 0;
+        if (_internal::archiveFitsInMemory(grids)) {
+            image = _internal::writeArchiveImage(fd, grids, fileMeta, path, temporary);
+        } else {
+            size = _internal::writeArchive(fd, grids, fileMeta, path, temporary);
+        }
         if (::fsync(fd) != 0) throw FileError("cannot write '" + temporary + "' to disk: " + _internal::systemReason(errno));
         const int closed = ::close(fd);
         fd = -1;
         if (closed != 0) throw FileError("cannot write '" + temporary + "': " + _internal::systemReason(errno));
-        _internal::verifyWritten(temporary, size, grids.size());
+        if (!image.empty()) {
+            _internal::verifyWrittenImage(temporary, image, grids.size());
+        } else {
+            _internal::verifyWritten(temporary, size, grids.size());
+        }
     } catch (const std::exception& e) {
         if (fd >= 0) ::close(fd);
         ::unlink(temporary.c_str());

@@ -16,8 +16,9 @@ void initializeOpenVdb();
 
 /// Write @a grids with file-level @a meta to @a path so that a file under that name is always whole:
 /// the bytes go to a temporary created with O_EXCL | O_NOFOLLOW in the same directory (never a link or
-/// a file planted there), are fsync'ed, checked for size and read back with every grid, and only then
-/// renamed into place (the directory synced too). Adds "snowbuild_version" to the metadata. Throws
+/// a file planted there), are fsync'ed, checked for size and read back (a small archive, made in memory
+/// first, compared byte for byte; a large one, written as it is made, read back grid by grid), and only
+/// then renamed into place (the directory synced too). Adds "snowbuild_version" to the metadata. Throws
 /// FileError naming the file and the system's reason (a full disk and a file-size limit say so), and
 /// leaves nothing behind.
 void writeVdbAtomic(const std::string& path, const openvdb::GridPtrVec& grids,

@@ -326,7 +326,9 @@ double WindField::component(int axis, const Vec3d& p) const
     return outsideDomain(g) ? mWind[axis] : interpolate(axis, g);
 }
 
-double WindField::interpolate(int axis, Vec3d g) const
+// Inlined into velocity() and the advection: each sample ends in a division, whose latency a call
+// left exposed (the first solve of Figure 12 0.97x the time inlined, the wind the same).
+__attribute__((always_inline)) inline double WindField::interpolate(int axis, Vec3d g) const
 {
     for (int a = 0; a < 3; ++a) {
         if (a != axis) g[a] -= 0.5;

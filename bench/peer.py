@@ -120,7 +120,7 @@ def table(records: list[dict]) -> str:
         def seconds(tool):
             return f"{tool['seconds']:.2f}" if tool.get("seconds") is not None else "–"
 
-        ratio = (f"{ours['seconds'] / real['seconds']:.1f}×" if real.get("seconds") and ours.get("seconds")
+        ratio = (f"{ours['seconds'] / real['seconds']:.2f}×" if real.get("seconds") and ours.get("seconds")
                  else "–")
 
         def under(tool):

@@ -181,11 +181,11 @@ openvdb::CoordBBox applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& cha
     auto acc = surface.getAccessor();
     auto mask = changed.getAccessor();
     openvdb::CoordBBox written;
-    // A plan's writes come leaf after leaf (z-lines of its box, or a layer's voxels in tree order): each
-    // run of them looks its two leaves up once and writes their buffers, instead of walking both trees
-    // down for every voxel (the writes are serial, between rounds of plans made side by side, and the
-    // walks took most of their time). Where a voxel has no leaf yet (a tile), setValue() decides as it
-    // always did whether to make one: the trees come out the same.
+    // A deposit's writes come by z-lines of its box, a layer's mostly neighbour after neighbour: each run
+    // of them within one leaf looks its two leaves up once and writes their buffers, instead of walking
+    // both trees down for every voxel (the writes are serial, between rounds of plans made side by side;
+    // on the slab scene the walks were a fifth of their time). Where a voxel has no leaf yet (a tile),
+    // setValue() decides as it always did whether to make one: the trees come out the same.
     openvdb::Coord origin = openvdb::Coord::max();
     LeafT* leaf = nullptr;
     MaskLeafT* maskLeaf = nullptr;

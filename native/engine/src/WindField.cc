@@ -327,7 +327,7 @@ double WindField::component(int axis, const Vec3d& p) const
 }
 
 // Inlined into velocity() and the advection: each sample ends in a division, whose latency a call
-// left exposed (the first solve of Figure 12 0.97x the time inlined, the wind the same).
+// left exposed (Figure 12's first solve 0.88 -> 0.82 s inlined; the wind the same).
 __attribute__((always_inline)) inline double WindField::interpolate(int axis, Vec3d g) const
 {
     for (int a = 0; a < 3; ++a) {
@@ -344,9 +344,9 @@ __attribute__((always_inline)) inline double WindField::interpolate(int axis, Ve
     // Faces inside a solid (between two solid cells) carry nothing meaningful: leaving them out keeps
     // the air sliding along a wall (free slip) instead of slowing to zero a cell away from it. A face a
     // thin solid closes stays in: its zero is the wall's own no-through-flow.
-    // The eight faces lie at fixed strides from the first and each weight is a product of two per-axis
-    // tables: the advection samples four times per face and per step (component() was 40% of Figure
-    // 12's first solve), and the same products and sums in the same order give the same velocity.
+    // The eight faces lie at fixed strides from the first, and each weight is the product of three
+    // per-axis weights: the advection samples four times per face and per step (component() was 40%
+    // of Figure 12's first solve), and the same products and sums in the same order give the same wind.
     const double w[3][2] = {{1 - t[0], t[0]}, {1 - t[1], t[1]}, {1 - t[2], t[2]}};
     const std::size_t strideY = std::size_t(n[0]), strideZ = std::size_t(n[0]) * std::size_t(n[1]);
     const std::size_t first = std::size_t(i0[2]) * strideZ + std::size_t(i0[1]) * strideY + std::size_t(i0[0]);

@@ -16,7 +16,9 @@ namespace snow::_internal {
 /// Deposits planned side by side per thread, at most. A wider round goes on further before a plan reads
 /// what an earlier one wrote: on 2 threads, 25 frames, 2 / 4 / 8 side by side took Figure 9's deposits
 /// 2.51 / 2.37 / 2.31 s and Figure 12's 1.30 / 1.14 / 1.07 s; Figure 10's (layers, each parallel within)
-/// 25.2 / 25.3 / 25.1 s; one at a time, Figure 9's took 2.96 s.
+/// 25.2 / 25.3 / 25.1 s; one at a time, Figure 9's took 2.96 s. Later, with the deposits faster, 8
+/// against 4 side by side (whole processes, 5 pairs): the slab scene 1.01x, Figure 9 0.99x, Figure 12
+/// 1.00x the time, the snow the same: no gain, so 4, the fewer plans and layers held at once.
 constexpr std::size_t kSpeculationPerThread = 4;
 
 /// A deposit whose largest plan (under Hold, a draped layer) reads a box of more voxels than this is

@@ -129,9 +129,11 @@ void WindField::cellsChanged()
 {
     std::vector<std::int64_t> thin(std::size_t(mN[2]) + 1, 0);  // per slice k: a sum independent of threads
     for (int axis = 0; axis < 3; ++axis) mBuried[axis].assign(mFace[axis].size(), 0);
+    for (int axis = 0; axis < 3; ++axis) mFree[axis].assign(mFace[axis].size(), 0);
     forEachFace(mN, [&](int axis, int i, int j, int k) {
         const std::size_t f = faceIndex(axis, i, j, k);
         mBuried[axis][f] = insideSolid(axis, i, j, k);
+        mFree[axis][f] = faceIsFree(axis, i, j, k);
         int lo[3] = {i, j, k};
         lo[axis] -= 1;
         const int ijk[3] = {i, j, k};
@@ -306,8 +308,8 @@ bool WindField::faceIsFree(int axis, int i, int j, int k) const
 void WindField::resetFixedFaces()
 {
     forEachFace(mN, [&](int axis, int i, int j, int k) {
-        if (faceIsFree(axis, i, j, k)) return;
         const std::size_t f = faceIndex(axis, i, j, k);
+        if (mFree[axis][f]) return;
         mFace[axis][f] = mClosed[axis][f] ? 0.0f : float(mWind[axis]);
     });
 }
@@ -398,7 +400,7 @@ void WindField::advect(double dt, SolveScratch& scratch)
     std::vector<float>* next = scratch.next;
     for (int axis = 0; axis < 3; ++axis) next[axis] = mFace[axis];
     forEachFace(mN, [&](int axis, int i, int j, int k) {
-        if (!faceIsFree(axis, i, j, k)) return;
+        if (!mFree[axis][faceIndex(axis, i, j, k)]) return;
         Vec3d x = mOrigin + Vec3d(i + 0.5, j + 0.5, k + 0.5) * mH;
         x[axis] -= 0.5 * mH;
         const Vec3d back = x - velocity(x) * dt;  // semi-Lagrangian: where this air came from
@@ -494,7 +496,7 @@ int WindField::project(Accuracy accuracy, SolveScratch& scratch)
 
     // u -= grad p on every free face (boundary and solid cells read p = 0; solid faces are not free).
     forEachFace(mN, [&](int axis, int i, int j, int k) {
-        if (!faceIsFree(axis, i, j, k)) return;
+        if (!mFree[axis][faceIndex(axis, i, j, k)]) return;
         int lo[3] = {i, j, k};
         lo[axis] -= 1;
         const double gradient = double(mPressure[cellIndex(i, j, k)]) - mPressure[cellIndex(lo[0], lo[1], lo[2])];

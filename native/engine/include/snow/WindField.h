@@ -113,8 +113,9 @@ private:
     bool insideSolid(int axis, int i, int j, int k) const;
     /// Close the faces of solid cells (the outer ones too), on top of what @a mClosed already holds.
     void closeFacesOfSolidCells();
-    /// The cells or closed faces were (re-)classified: refresh what derives from them. insideSolid() is
-    /// cached per face (the advection samples 32 faces per face and per step); the pressure system is
+    /// The cells or closed faces were (re-)classified: refresh what derives from them. insideSolid() and
+    /// faceIsFree() are cached per face (the advection samples 32 faces per face and per step, and every
+    /// step of a solve asks which faces are free); the pressure system is
     /// rebuilt on use.
     void cellsChanged();
     /// The pressure unknowns and their multigrid hierarchy for the current cells.
@@ -148,6 +149,7 @@ private:
     std::vector<float> mFace[3];
     std::vector<std::uint8_t> mClosed[3];  ///< per face: isClosed()
     std::vector<std::uint8_t> mBuried[3];  ///< per face: insideSolid(), see cellsChanged()
+    std::vector<std::uint8_t> mFree[3];    ///< per face: faceIsFree(), see cellsChanged()
     std::int64_t mThinFaces = 0;           ///< closed faces with no solid cell on either side
     /// Derived from the cells alone, so copies of this field share it (read-only); null: to rebuild.
     std::shared_ptr<const _internal::PressureSystem> mSystem;

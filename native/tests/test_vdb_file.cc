@@ -55,6 +55,33 @@ struct SeekableArchive : openvdb::io::Archive
 {
     void writeTo(std::ostream& os, const openvdb::GridPtrVec& grids) const { write(os, grids, true, openvdb::MetaMap()); }
 };
+
+/// Two grids (a box and its copy), the archives of these tests.
+openvdb::GridPtrVec twoBoxes()
+{
+    auto grid = unitBox(0.05);
+    auto other = grid->deepCopy();
+    other->setName("other");
+    return {grid, other};
+}
+
+/// The archive of @a grids written into a string stream: the bytes every other way must give.
+std::string stringStreamArchive(const openvdb::GridPtrVec& grids)
+{
+    std::ostringstream expected(std::ios::out | std::ios::binary);
+    SeekableArchive().writeTo(expected, grids);
+    return expected.str();
+}
+
+/// Whether archive @a written is @a expected but for the header's 36-character UUID, new for each
+/// archive (after the magic number, the versions and the offsets flag: 21 bytes).
+bool sameBytesButUuid(const std::string& written, const std::string& expected)
+{
+    constexpr std::size_t kUuidAt = 21, kUuidLength = 36;
+    return written.size() == expected.size() && written.compare(0, kUuidAt, expected, 0, kUuidAt) == 0 &&
+           written.compare(kUuidAt + kUuidLength, std::string::npos, expected, kUuidAt + kUuidLength,
+                           std::string::npos) == 0;
+}
 } // namespace
 
 // The archive OpenVDB writes through FileOutBuf, which seeks back to fill in each grid's offsets, is the
@@ -64,12 +91,8 @@ struct SeekableArchive : openvdb::io::Archive
 TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
 {
     initializeOpenVdb();
-    auto grid = unitBox(0.05);
-    auto other = grid->deepCopy();
-    other->setName("other");
-    const openvdb::GridPtrVec grids{grid, other};
-    std::ostringstream expected(std::ios::out | std::ios::binary);
-    SeekableArchive().writeTo(expected, grids);
+    const openvdb::GridPtrVec grids = twoBoxes();
+    const std::string expected = stringStreamArchive(grids);
     for (const std::size_t bufferBytes : {std::size_t(16), std::size_t(1) << 20}) {
         const auto path = (std::filesystem::temp_directory_path() / "snow_outbuf.vdb").string();
         std::filesystem::remove(path);
@@ -83,17 +106,11 @@ TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
         }
         EXPECT_TRUE(buffer.finish());
         EXPECT_EQ(buffer.error(), 0);
-        EXPECT_EQ(std::size_t(buffer.size()), expected.str().size());
+        EXPECT_EQ(std::size_t(buffer.size()), expected.size());
         ::close(fd);
         std::ifstream in(path, std::ios::binary);
         const std::string written((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-        // Every byte but the header's 36-character UUID, new for each archive (after the magic number,
-        // the versions and the offsets flag: 21 bytes).
-        ASSERT_EQ(written.size(), expected.str().size());
-        constexpr std::size_t kUuidAt = 21, kUuidLength = 36;
-        EXPECT_TRUE(written.compare(0, kUuidAt, expected.str(), 0, kUuidAt) == 0) << "buffer " << bufferBytes;
-        EXPECT_TRUE(written.compare(kUuidAt + kUuidLength, std::string::npos, expected.str(), kUuidAt + kUuidLength,
-                                    std::string::npos) == 0) << "buffer " << bufferBytes;
+        EXPECT_TRUE(sameBytesButUuid(written, expected)) << "buffer " << bufferBytes;
         std::filesystem::remove(path);
     }
 }
@@ -103,12 +120,7 @@ TEST(VdbFile, AnArchiveWrittenThroughTheFileBufferIsTheStringStreamsBytes)
 TEST(VdbFile, AnArchiveMadeInMemoryIsTheStringStreamsBytes)
 {
     initializeOpenVdb();
-    auto grid = unitBox(0.05);
-    auto other = grid->deepCopy();
-    other->setName("other");
-    const openvdb::GridPtrVec grids{grid, other};
-    std::ostringstream expected(std::ios::out | std::ios::binary);
-    SeekableArchive().writeTo(expected, grids);
+    const openvdb::GridPtrVec grids = twoBoxes();
     _internal::MemoryOutBuf image(16);  // grows from a reserve far below the archive
     {
         std::ostream os(&image);
@@ -116,12 +128,7 @@ TEST(VdbFile, AnArchiveMadeInMemoryIsTheStringStreamsBytes)
         EXPECT_TRUE(bool(os));
     }
     const std::vector<char> bytes = image.release();
-    const std::string& want = expected.str();
-    ASSERT_EQ(bytes.size(), want.size());
-    constexpr std::size_t kUuidAt = 21, kUuidLength = 36;
-    EXPECT_EQ(std::string(bytes.data(), kUuidAt), want.substr(0, kUuidAt));
-    EXPECT_EQ(std::string(bytes.data() + kUuidAt + kUuidLength, bytes.size() - kUuidAt - kUuidLength),
-              want.substr(kUuidAt + kUuidLength));
+    EXPECT_TRUE(sameBytesButUuid(std::string(bytes.begin(), bytes.end()), stringStreamArchive(grids)));
     EXPECT_TRUE(image.bytes().empty());
 }
 

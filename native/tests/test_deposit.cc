@@ -5,6 +5,7 @@
 #include "Deposit.h"
 #include "FaceDilation.h"
 #include "FootLimits.h"
+#include "TaperRounds.h"
 #include "TreeOrder.h"
 
 #include "snow/Error.h"
@@ -366,6 +367,37 @@ TEST(Deposit, DrapedLayerWritesTheSameWhateverItsScratchLayout)
         differ += lines.writes[i].first != blocks.writes[i].first || lines.writes[i].second != blocks.writes[i].second;
     }
     EXPECT_EQ(differ, 0u);
+}
+
+// The taper's rounds in parallel take each queued voxel once, in slot order, and leave their bits all
+// zero for the next layer's search; a voxel queued again while its round runs comes in the next.
+TEST(Deposit, TaperRoundsTakeEachQueuedSlotOnceInOrder)
+{
+    TaperRounds rounds;
+    rounds.begin(1000);
+    for (std::size_t slot : {999u, 3u, 64u, 3u, 500u}) rounds.queue(slot);
+    ASSERT_TRUE(rounds.next());
+    EXPECT_EQ(rounds.range().begin(), 0u);
+    EXPECT_EQ(rounds.range().end(), 1000u / 64 + 1);
+    std::vector<std::size_t> taken;
+    {
+        TaperRounds::Queuer queuer(rounds);
+        rounds.forEachTaken(rounds.range(), [&](std::size_t slot) {
+            taken.push_back(slot);
+            if (slot == 64) queuer.queue(500), queuer.queue(130), queuer.queue(130);
+        });
+    }
+    EXPECT_EQ(taken, (std::vector<std::size_t>{3, 64, 500, 999}));
+    ASSERT_TRUE(rounds.next());
+    EXPECT_EQ(rounds.range().begin(), 130u / 64);
+    EXPECT_EQ(rounds.range().end(), 500u / 64 + 1);
+    taken.clear();
+    rounds.forEachTaken(rounds.range(), [&](std::size_t slot) { taken.push_back(slot); });
+    EXPECT_EQ(taken, (std::vector<std::size_t>{130, 500}));
+    EXPECT_FALSE(rounds.next());
+    taken.clear();
+    rounds.forEachTaken(tbb::blocked_range<std::size_t>(0, 1000u / 64 + 1), [&](std::size_t slot) { taken.push_back(slot); });
+    EXPECT_TRUE(taken.empty());
 }
 
 TEST(Deposit, DrapedLayerTapersTheSameWhateverItsScratchLayout)

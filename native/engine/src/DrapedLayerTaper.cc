@@ -5,6 +5,7 @@
 
 #include "RadixQueue.h"
 #include "TaperCells.h"
+#include "TaperRounds.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -53,13 +54,12 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLa
     // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
     // the only wait on TBB in the search is isolated, so no other layer runs on this thread in between.
     thread_local std::vector<TaperCell> kept;
-    thread_local std::vector<std::uint8_t> keptQueued;
     {
-        TaperCellsByLines cells(kept, keptQueued, box.lo, box.dim);
+        TaperCellsByLines cells(kept, box.lo, box.dim);
         taperWith(cells, rims, seeds);
     }
     if (kept.capacity() * sizeof(TaperCell) > kKeptScratchBytes) std::vector<TaperCell>().swap(kept);
-    if (keptQueued.capacity() > kKeptScratchBytes) std::vector<std::uint8_t>().swap(keptQueued);
+    keptTaperRounds().release(kKeptScratchBytes);
 }
 
 template<typename Cells>
@@ -90,22 +90,26 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
         // happen in (steps >= 0, rounding monotone), so the taper is bit for bit the search's below;
         // values past maxHeight() are written only from voxels at or under it, as there. Isolated: a
         // thread waiting here runs no other layer, which would reuse its cells.
-        std::uint8_t* queued = cells.queued();
+        //
+        // A round's voxels are bits over the cells' slots, taken in slot order: each task sweeps its
+        // own stretch of the cells, their neighbours a fixed stride away. Taken as a list in the order
+        // they were lowered (by whichever thread), the voxels lay all over the box: every one read its
+        // 26 neighbours' cache lines cold, and the other thread wrote the same lines; the search took
+        // 7.06 s of Figure 10's 25 frames on one thread and 6.18 s on two.
+        TaperRounds& rounds = keptTaperRounds();
+        rounds.begin(cells.slotCount());
+        for (const std::size_t at : seeds) rounds.queue(at);
         tbb::this_task_arena::isolate([&] {
-            std::vector<std::size_t> frontier = seeds;
-            while (!frontier.empty()) {
-                for (const std::size_t at : frontier) queued[at] = 0;
-                tbb::enumerable_thread_specific<std::vector<std::size_t>> lowered;
-                tbb::parallel_for(tbb::blocked_range<std::size_t>(0, frontier.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
-                    std::vector<std::size_t>& mine = lowered.local();
+            while (rounds.next()) {
+                tbb::parallel_for(rounds.range(), [&](const tbb::blocked_range<std::size_t>& r) {
                     auto&& taskCells = cells.view();
                     const double maxHeight = mMaxHeight;
                     const auto cost = stepCost;  // the task's own copy, kept in registers
-                    for (std::size_t f = r.begin(); f != r.end(); ++f) {
-                        const std::size_t at = frontier[f];
+                    TaperRounds::Queuer queuer(rounds);
+                    rounds.forEachTaken(r, [&](std::size_t at) __attribute__((always_inline)) {
                         float h;
                         __atomic_load(&taskCells[at].highest, &h, __ATOMIC_RELAXED);
-                        if (double(h) > maxHeight) continue;
+                        if (double(h) > maxHeight) return;
                         const float slack = taskCells[at].slack;
                         for (int k = 0; k < 26; ++k) {
                             const std::size_t n = taskCells.neighbour(at, k);
@@ -116,17 +120,13 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
                             float next = h + cost(k, slack, other.slack);
                             while (next < old) {
                                 if (__atomic_compare_exchange(&other.highest, &old, &next, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {
-                                    if (double(next) <= maxHeight && !__atomic_exchange_n(&queued[n], std::uint8_t(1), __ATOMIC_RELAXED)) {
-                                        mine.push_back(n);
-                                    }
+                                    if (double(next) <= maxHeight) queuer.queue(n);
                                     break;
                                 }
                             }
                         }
-                    }
+                    });
                 });
-                frontier.clear();
-                for (const auto& some : lowered) frontier.insert(frontier.end(), some.begin(), some.end());
             }
         });
     } else {  // one thread: Dijkstra's search, each voxel settled once

@@ -38,9 +38,8 @@ inline openvdb::Coord taperDirection(int k)
 class TaperCellsByLines
 {
 public:
-    TaperCellsByLines(std::vector<TaperCell>& cells, std::vector<std::uint8_t>& queued, const openvdb::Coord& lo,
-                      const openvdb::Coord& dim)
-        : mCells(cells), mQueued(queued), mLo(lo), mDim(dim)
+    TaperCellsByLines(std::vector<TaperCell>& cells, const openvdb::Coord& lo, const openvdb::Coord& dim)
+        : mCells(cells), mLo(lo), mDim(dim)
     {
         mCells.assign(std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]), TaperCell{-1.0f, 0.0f});
         for (int k = 0; k < 26; ++k) {
@@ -75,16 +74,11 @@ public:
         std::copy(std::begin(mOffsets), std::end(mOffsets), std::begin(v.offsets));
         return v;
     }
-    /// A byte a cell for the parallel rounds, zeroed.
-    std::uint8_t* queued()
-    {
-        mQueued.assign(mCells.size(), 0);
-        return mQueued.data();
-    }
+    /// How many slots there are: slot() < slotCount().
+    std::size_t slotCount() const { return mCells.size(); }
 
 private:
     std::vector<TaperCell>& mCells;
-    std::vector<std::uint8_t>& mQueued;
     openvdb::Coord mLo, mDim;
     std::ptrdiff_t mOffsets[26];
 };
@@ -127,16 +121,11 @@ public:
     /// As TaperCellsByLines::view(): here the cells themselves (large boxes only, where a neighbour
     /// across a block's face is computed anyway).
     TaperCellsByBlocks& view() { return *this; }
-    std::uint8_t* queued()
-    {
-        mQueued = callocArray<std::uint8_t>(mSlots.count());
-        return mQueued.get();
-    }
+    std::size_t slotCount() const { return mSlots.count(); }
 
 private:
     BlockSlots mSlots;
     CallocArray<TaperCell> mCells;
-    CallocArray<std::uint8_t> mQueued;
     std::vector<std::uint64_t> mNodes;
 };
 

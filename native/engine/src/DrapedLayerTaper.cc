@@ -53,12 +53,12 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLa
     }
     // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
     // the only wait on TBB in the search is isolated, so no other layer runs on this thread in between.
-    thread_local std::vector<TaperCell> kept;
+    thread_local KeptTaperCells kept;
     {
         TaperCellsByLines cells(kept, box.lo, box.dim);
         taperWith(cells, rims, seeds);
     }
-    if (kept.capacity() * sizeof(TaperCell) > kKeptScratchBytes) std::vector<TaperCell>().swap(kept);
+    kept.release(kKeptScratchBytes);
     keptTaperRounds().release(kKeptScratchBytes);
 }
 
@@ -113,10 +113,10 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
                         const float slack = taskCells[at].slack;
                         for (int k = 0; k < 26; ++k) {
                             const std::size_t n = taskCells.neighbour(at, k);
+                            if (!taskCells.isNode(n)) continue;
                             TaperCell& other = taskCells[n];
                             float old;
                             __atomic_load(&other.highest, &old, __ATOMIC_RELAXED);
-                            if (!taskCells.isNode(n, old)) continue;
                             float next = h + cost(k, slack, other.slack);
                             while (next < old) {
                                 if (__atomic_compare_exchange(&other.highest, &old, &next, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED)) {
@@ -139,8 +139,8 @@ void DrapedLayer::taperWith(Cells& cells, const std::vector<openvdb::Coord>& rim
             if (h > self.highest) continue;
             for (int k = 0; k < 26; ++k) {
                 const std::size_t n = cells.neighbour(at, k);
+                if (!cells.isNode(n)) continue;
                 TaperCell& other = cells[n];
-                if (!cells.isNode(n, other.highest)) continue;
                 const float next = h + stepCost(k, self.slack, other.slack);
                 if (next < other.highest) {
                     other.highest = next;

@@ -33,15 +33,38 @@ inline openvdb::Coord taperDirection(int k)
     return openvdb::Coord(n / 9 - 1, (n / 3) % 3 - 1, n % 3 - 1);
 }
 
+/// A thread's scratch for TaperCellsByLines, kept from layer to layer: the cells (never filled: which
+/// are nodes is kept in bits, and only a node's cell is read) and the bits.
+struct KeptTaperCells
+{
+    std::unique_ptr<TaperCell[]> cells;
+    std::size_t capacity = 0;
+    std::vector<std::uint64_t> nodes;
+    /// Free the scratch if it takes more than @a bytes.
+    void release(std::size_t bytes)
+    {
+        if (capacity * sizeof(TaperCell) + nodes.capacity() * sizeof(std::uint64_t) > bytes) *this = KeptTaperCells();
+    }
+};
+
 /// The taper's cells by z-lines over the nodes' box (grown by one voxel): a neighbour is a fixed offset
-/// away. A cell with highest < 0 is no node. Kept from layer to layer per thread.
+/// away. Which cells are nodes is kept in bits: the cells are not filled (filling a box of them, 0.4-0.7
+/// million cells on the Figure 10 bunny, was most of the taper's serial time), and a neighbour that is
+/// no node costs a bit's test, not its cell's cache line.
 class TaperCellsByLines
 {
 public:
-    TaperCellsByLines(std::vector<TaperCell>& cells, const openvdb::Coord& lo, const openvdb::Coord& dim)
-        : mCells(cells), mLo(lo), mDim(dim)
+    TaperCellsByLines(KeptTaperCells& kept, const openvdb::Coord& lo, const openvdb::Coord& dim)
+        : mLo(lo), mDim(dim), mCount(std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]))
     {
-        mCells.assign(std::size_t(dim[0]) * std::size_t(dim[1]) * std::size_t(dim[2]), TaperCell{-1.0f, 0.0f});
+        if (kept.capacity < mCount) {
+            kept.cells.reset();  // the old one first: never both at once
+            kept.cells.reset(new TaperCell[mCount]);
+            kept.capacity = mCount;
+        }
+        kept.nodes.assign((mCount + 63) / 64, 0);
+        mCells = kept.cells.get();
+        mNodes = kept.nodes.data();
         for (int k = 0; k < 26; ++k) {
             const openvdb::Coord d = taperDirection(k);
             mOffsets[k] = (std::ptrdiff_t(d[0]) * dim[1] + d[1]) * dim[2] + d[2];
@@ -53,33 +76,39 @@ public:
                std::size_t(ijk[2] - mLo[2]);
     }
     std::size_t neighbour(std::size_t at, int k) const { return std::size_t(std::ptrdiff_t(at) + mOffsets[k]); }
-    void addNode(std::size_t at, TaperCell cell) { mCells[at] = cell; }
-    /// Whether the cell at @a at, whose highest reads @a highest, is a node.
-    static bool isNode(std::size_t, float highest) { return highest >= 0.0f; }
+    void addNode(std::size_t at, TaperCell cell)
+    {
+        mCells[at] = cell;
+        mNodes[at >> 6] |= std::uint64_t(1) << (at & 63);
+    }
+    bool isNode(std::size_t at) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
     TaperCell& operator[](std::size_t at) { return mCells[at]; }
-    /// The cells for the parallel rounds' inner loop: the data and the offsets copied into a small
-    /// value that the loop keeps in registers (through the cells themselves, the compiler read the
-    /// vector's data pointer and each offset again after every atomic operation on a cell).
+    /// The cells for the parallel rounds' inner loop: the pointers and the offsets copied into a small
+    /// value that the loop keeps in registers (through the cells themselves, the compiler read the data
+    /// pointer and each offset again after every atomic operation on a cell).
     struct View
     {
         TaperCell* cells;
+        const std::uint64_t* nodes;
         std::ptrdiff_t offsets[26];
         std::size_t neighbour(std::size_t at, int k) const { return std::size_t(std::ptrdiff_t(at) + offsets[k]); }
-        static bool isNode(std::size_t, float highest) { return highest >= 0.0f; }
+        bool isNode(std::size_t at) const { return (nodes[at >> 6] >> (at & 63)) & 1; }
         TaperCell& operator[](std::size_t at) const { return cells[at]; }
     };
     View view()
     {
-        View v{mCells.data(), {}};
+        View v{mCells, mNodes, {}};
         std::copy(std::begin(mOffsets), std::end(mOffsets), std::begin(v.offsets));
         return v;
     }
     /// How many slots there are: slot() < slotCount().
-    std::size_t slotCount() const { return mCells.size(); }
+    std::size_t slotCount() const { return mCount; }
 
 private:
-    std::vector<TaperCell>& mCells;
     openvdb::Coord mLo, mDim;
+    std::size_t mCount;
+    TaperCell* mCells;
+    std::uint64_t* mNodes;
     std::ptrdiff_t mOffsets[26];
 };
 
@@ -116,7 +145,7 @@ public:
         mCells.get()[at] = cell;
         mNodes[at >> 6] |= std::uint64_t(1) << (at & 63);
     }
-    bool isNode(std::size_t at, float) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
+    bool isNode(std::size_t at) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
     TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
     /// As TaperCellsByLines::view(): here the cells themselves (large boxes only, where a neighbour
     /// across a block's face is computed anyway).

@@ -483,11 +483,9 @@ TEST(Deposit, CentralSlopeIsTheDifferenceOfSamplesAVoxelEitherSide)
     {
         double (*phi)(const openvdb::Coord&);
         float getValue(const openvdb::Coord& ijk) const { return float(phi(ijk)); }
-        void cell(const openvdb::Coord& ijk, float v[2][2][2]) const
+        void zRun(const openvdb::Coord& ijk, int n, float* out) const
         {
-            for (int a = 0; a < 2; ++a)
-                for (int b = 0; b < 2; ++b)
-                    for (int c = 0; c < 2; ++c) v[a][b][c] = getValue(ijk.offsetBy(a, b, c));
+            for (int i = 0; i < n; ++i) out[i] = getValue(ijk.offsetBy(0, 0, i));
         }
         double trilinear(const openvdb::Vec3d& x) const
         {

@@ -166,21 +166,18 @@ private:
                 return w.mTable[w.mBlocks.at(b)][((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7)];
             }
             float outside(const openvdb::Coord& ijk) const;  ///< out of line: keeps getValue() inlined
-            /// The eight values of the cell from @a ijk to ijk + (1, 1, 1), v[a][b][c] at ijk + (a, b, c):
-            /// one table lookup where the cell lies in one block (seven cells in ten), instead of eight.
-            __attribute__((always_inline)) void cell(const openvdb::Coord& ijk, float v[2][2][2]) const
+            /// The @a n values from @a ijk along z, into @a out: one table lookup where they lie in one
+            /// block.
+            __attribute__((always_inline)) void zRun(const openvdb::Coord& ijk, int n, float* out) const
             {
                 const Window& w = *window;
                 const openvdb::Coord b(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3);
-                if ((ijk[0] & 7) != 7 && (ijk[1] & 7) != 7 && (ijk[2] & 7) != 7 && w.mBlocks.contains(b)) {
+                if ((ijk[2] & 7) + n <= 8 && w.mBlocks.contains(b)) {
                     const float* at = w.mTable[w.mBlocks.at(b)] + (((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
-                    for (int a = 0; a < 2; ++a)
-                        for (int c = 0; c < 2; ++c) v[a][c][0] = at[(a << 6) | (c << 3)], v[a][c][1] = at[(a << 6) | (c << 3) | 1];
+                    for (int i = 0; i < n; ++i) out[i] = at[i];
                     return;
                 }
-                for (int a = 0; a < 2; ++a)
-                    for (int c = 0; c < 2; ++c)
-                        for (int d = 0; d < 2; ++d) v[a][c][d] = getValue(ijk.offsetBy(a, c, d));
+                for (int i = 0; i < n; ++i) out[i] = getValue(ijk.offsetBy(0, 0, i));
             }
         };
         Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }

@@ -12,25 +12,31 @@ namespace snow::_internal {
 /// The slope of @a values' trilinear interpolation at @a xyz (index space) read a voxel either side along
 /// each axis, T(xyz + e_a) - T(xyz - e_a): the trilinear interpolation at xyz of the grid's central
 /// differences, the same sum, from the 32 values round xyz's cell read once (the six samples it
-/// replaces read 48, with 42 interpolations; a draped layer's feet took a quarter of its time).
+/// replaces read 48, with 42 interpolations; a draped layer's feet took a quarter of its time). They are
+/// read as twelve runs along z (@a values' zRun(ijk, n, out): the n values from ijk up), four of four
+/// through the cell and eight of two past its x and y faces: a run within one leaf-sized block is one
+/// lookup (32 lookups, one a value, were most of a foot's time).
 template<typename ValuesT>
 openvdb::Vec3d centralSlope(const ValuesT& values, const openvdb::Vec3d& xyz)
 {
     const openvdb::Coord ijk(int(std::floor(xyz[0])), int(std::floor(xyz[1])), int(std::floor(xyz[2])));
     const openvdb::Vec3d uvw = xyz - ijk.asVec3d();
     float cell[2][2][2];
-    values.cell(ijk, cell);
     // past[axis][side][b][c]: the value a voxel past the cell along axis, on its low (side 0) or high
     // (1) face, at the face's corner (b, c) in the other two axes' order.
     float past[3][2][2][2];
+    for (int a = 0; a < 2; ++a) {
+        for (int b = 0; b < 2; ++b) {
+            float run[4];
+            values.zRun(ijk.offsetBy(a, b, -1), 4, run);
+            past[2][0][a][b] = run[0], cell[a][b][0] = run[1], cell[a][b][1] = run[2], past[2][1][a][b] = run[3];
+        }
+    }
     for (int side = 0; side < 2; ++side) {
         const int at = side ? 2 : -1;
         for (int b = 0; b < 2; ++b) {
-            for (int c = 0; c < 2; ++c) {
-                past[0][side][b][c] = values.getValue(ijk.offsetBy(at, b, c));
-                past[1][side][b][c] = values.getValue(ijk.offsetBy(b, at, c));
-                past[2][side][b][c] = values.getValue(ijk.offsetBy(b, c, at));
-            }
+            values.zRun(ijk.offsetBy(at, b, 0), 2, past[0][side][b]);
+            values.zRun(ijk.offsetBy(b, at, 0), 2, past[1][side][b]);
         }
     }
     // The central differences at the cell's corners, g[axis][x][y][z], and their interpolation.

@@ -264,7 +264,13 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // amounts a voxel apart, which the next layer's slopes read again.
     struct Foot { double distance, stable, slack; };
     /// A chunk of the flood's voxels (phi_D there) and, once a task has taken them, their feet.
-    struct FloodChunk { std::vector<openvdb::Coord> ijk; std::vector<float> old; std::vector<Foot> feet; };
+    struct FloodChunk
+    {
+        std::vector<openvdb::Coord> ijk;
+        std::vector<float> old;
+        std::vector<Foot> feet;
+        std::size_t stable = 0;  ///< of the feet, those with a stable height
+    };
     constexpr std::size_t kFloodChunk = 512;
     const FootLimits limits(angleOfRepose, kRimMarginDeg);
     auto footOf = [&](auto& phi, const openvdb::Coord& ijk, float old) {
@@ -352,7 +358,10 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         feetTasks.run([this, &surface, &footOf, chunk = &filled] {
             auto acc = mPhi.reader(surface);
             chunk->feet.resize(chunk->ijk.size());
-            for (std::size_t i = 0; i < chunk->ijk.size(); ++i) chunk->feet[i] = footOf(acc, chunk->ijk[i], chunk->old[i]);
+            for (std::size_t i = 0; i < chunk->ijk.size(); ++i) {
+                chunk->feet[i] = footOf(acc, chunk->ijk[i], chunk->old[i]);
+                chunk->stable += chunk->feet[i].stable > 0.0;
+            }
         });
     };
     auto visit = [&](const openvdb::Coord& ijk) __attribute__((always_inline)) {
@@ -401,26 +410,35 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     });
     const std::vector<std::size_t> order = treeOrder(under, [](const Under& u) { return u.ijk; });
     // The free voxels first, in the flood's order, then the objects' under them in the tree's: sized
-    // once (grown by doubling, the two lists took up to twice their size at a layer's peak).
-    std::size_t stable = 0, free = 0;
-    for (const FloodChunk& chunk : flooded) {
-        free += chunk.ijk.size();
-        for (const Foot& foot : chunk.feet) stable += foot.stable > 0.0;
+    // once (grown by doubling, the two lists took up to twice their size at a layer's peak), and the
+    // flood's chunks copied into them side by side, each at its place (one by one, 0.70 s of Figure 10's
+    // 25 frames).
+    std::vector<std::size_t> stableBefore(flooded.size() + 1, 0), rimsBefore(flooded.size() + 1, 0);
+    for (std::size_t c = 0; c < flooded.size(); ++c) {
+        stableBefore[c + 1] = stableBefore[c] + flooded[c].stable;
+        rimsBefore[c + 1] = rimsBefore[c] + flooded[c].ijk.size() - flooded[c].stable;
     }
-    mVoxels.reserve(stable + under.size());
-    std::vector<openvdb::Coord> rims;  // voxels near the surface whose foot is past the limit
-    rims.reserve(free - stable);
-    for (FloodChunk& chunk : flooded) {
-        for (std::size_t i = 0; i < chunk.ijk.size(); ++i) {
-            const Foot& foot = chunk.feet[i];
-            if (foot.stable > 0.0) {
-                mVoxels.push_back({chunk.ijk[i], chunk.old[i], float(foot.distance), float(foot.stable), float(foot.slack)});
-            } else {
-                rims.push_back(chunk.ijk[i]);
+    mVoxels.resize(stableBefore.back());
+    mVoxels.reserve(stableBefore.back() + under.size());
+    std::vector<openvdb::Coord> rims(rimsBefore.back());  // voxels near the surface whose foot is past the limit
+    tbb::this_task_arena::isolate([&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, flooded.size(), 4), [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t c = r.begin(); c != r.end(); ++c) {
+                FloodChunk& chunk = flooded[c];
+                Voxel* voxel = mVoxels.data() + stableBefore[c];
+                openvdb::Coord* rim = rims.data() + rimsBefore[c];
+                for (std::size_t i = 0; i < chunk.ijk.size(); ++i) {
+                    const Foot& foot = chunk.feet[i];
+                    if (foot.stable > 0.0) {
+                        *voxel++ = {chunk.ijk[i], chunk.old[i], float(foot.distance), float(foot.stable), float(foot.slack)};
+                    } else {
+                        *rim++ = chunk.ijk[i];
+                    }
+                }
+                chunk = FloodChunk();  // done with: free it now
             }
-        }
-        chunk = FloodChunk();  // done with: free it now
-    }
+        });
+    });
     for (const std::size_t i : order) {
         const Under& u = under[i];
         mVoxels.push_back({u.ijk, u.old, float(u.foot.distance), float(u.foot.stable), float(u.foot.slack)});

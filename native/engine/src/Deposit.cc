@@ -418,8 +418,8 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         stableBefore[c + 1] = stableBefore[c] + flooded[c].stable;
         rimsBefore[c + 1] = rimsBefore[c] + flooded[c].ijk.size() - flooded[c].stable;
     }
-    mVoxels.resize(stableBefore.back());
     mVoxels.reserve(stableBefore.back() + under.size());
+    mVoxels.resize(stableBefore.back());
     std::vector<openvdb::Coord> rims(rimsBefore.back());  // voxels near the surface whose foot is past the limit
     tbb::this_task_arena::isolate([&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, flooded.size(), 4), [&](const tbb::blocked_range<std::size_t>& r) {

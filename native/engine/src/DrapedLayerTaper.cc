@@ -49,16 +49,17 @@ void DrapedLayer::taperAtRims(const std::vector<openvdb::Coord>& rims, ScratchLa
     if (byBlocks(layout, box.size())) {
         TaperCellsByBlocks cells(box.lo, box.dim);
         taperWith(cells, rims, seeds);
-        return;
+    } else {
+        // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread
+        // since the only wait on TBB in the search is isolated, so no other layer runs on this thread
+        // in between.
+        thread_local KeptTaperCells kept;
+        {
+            TaperCellsByLines cells(kept, box.lo, box.dim);
+            taperWith(cells, rims, seeds);
+        }
+        kept.release(kKeptScratchBytes);
     }
-    // Scratch kept from layer to layer (a fresh one page-faulted in every layer); safe per thread since
-    // the only wait on TBB in the search is isolated, so no other layer runs on this thread in between.
-    thread_local KeptTaperCells kept;
-    {
-        TaperCellsByLines cells(kept, box.lo, box.dim);
-        taperWith(cells, rims, seeds);
-    }
-    kept.release(kKeptScratchBytes);
     keptTaperRounds().release(kKeptScratchBytes);
 }
 

@@ -33,6 +33,10 @@ inline openvdb::Coord taperDirection(int k)
     return openvdb::Coord(n / 9 - 1, (n / 3) % 3 - 1, n % 3 - 1);
 }
 
+/// Which taper cells are nodes, a bit a slot (both layouts keep them so): set and test.
+inline void setNodeBit(std::uint64_t* nodes, std::size_t at) { nodes[at >> 6] |= std::uint64_t(1) << (at & 63); }
+inline bool nodeBit(const std::uint64_t* nodes, std::size_t at) { return (nodes[at >> 6] >> (at & 63)) & 1; }
+
 /// A thread's scratch for TaperCellsByLines, kept from layer to layer: the cells (never filled: which
 /// are nodes is kept in bits, and only a node's cell is read) and the bits.
 struct KeptTaperCells
@@ -79,9 +83,9 @@ public:
     void addNode(std::size_t at, TaperCell cell)
     {
         mCells[at] = cell;
-        mNodes[at >> 6] |= std::uint64_t(1) << (at & 63);
+        setNodeBit(mNodes, at);
     }
-    bool isNode(std::size_t at) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
+    bool isNode(std::size_t at) const { return nodeBit(mNodes, at); }
     TaperCell& operator[](std::size_t at) { return mCells[at]; }
     /// The cells for the parallel rounds' inner loop: the pointers and the offsets copied into a small
     /// value that the loop keeps in registers (through the cells themselves, the compiler read the data
@@ -92,7 +96,7 @@ public:
         const std::uint64_t* nodes;
         std::ptrdiff_t offsets[26];
         std::size_t neighbour(std::size_t at, int k) const { return std::size_t(std::ptrdiff_t(at) + offsets[k]); }
-        bool isNode(std::size_t at) const { return (nodes[at >> 6] >> (at & 63)) & 1; }
+        bool isNode(std::size_t at) const { return nodeBit(nodes, at); }
         TaperCell& operator[](std::size_t at) const { return cells[at]; }
     };
     View view()
@@ -143,9 +147,9 @@ public:
     void addNode(std::size_t at, TaperCell cell)
     {
         mCells.get()[at] = cell;
-        mNodes[at >> 6] |= std::uint64_t(1) << (at & 63);
+        setNodeBit(mNodes.data(), at);
     }
-    bool isNode(std::size_t at) const { return (mNodes[at >> 6] >> (at & 63)) & 1; }
+    bool isNode(std::size_t at) const { return nodeBit(mNodes.data(), at); }
     TaperCell& operator[](std::size_t at) { return mCells.get()[at]; }
     /// As TaperCellsByLines::view(): here the cells themselves (large boxes only, where a neighbour
     /// across a block's face is computed anyway).

@@ -23,6 +23,14 @@ public:
     void set(int x, int y, int z) { mBits[word(x, y, z >> 6)] |= std::uint64_t(1) << (z & 63); }
     bool test(int x, int y, int z) const { return (mBits[word(x, y, z >> 6)] >> (z & 63)) & 1; }
 
+    /// Voxel (x, y, z)'s bit is bit z & 63 of word wordOf(x, y, z) in words(); its neighbours along x
+    /// and y lie stride(0) and stride(1) words away, along z the next bit: for loops that step from
+    /// voxel to voxel (the draped layer's flood) without recomputing the index.
+    std::size_t wordOf(int x, int y, int z) const { return word(x, y, z >> 6); }
+    std::size_t stride(int axis) const { return axis == 0 ? std::size_t(mNy) * std::size_t(mWords) : std::size_t(mWords); }
+    std::uint64_t* words() { return mBits.data(); }
+    const std::uint64_t* words() const { return mBits.data(); }
+
     /// The voxels within @a reach voxels (Chebyshev: any of the 26 directions) of a set one, clipped
     /// to the box: the box dilation, axis by axis, in parallel.
     BoxBits dilated(int reach) const

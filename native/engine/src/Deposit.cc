@@ -284,20 +284,12 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         const auto [stable, slack] = limits.at(slope.z() / l);
         return Foot{(foot * mDx - surfacePoint).length(), stable, slack};
     };
-    auto objectAt = [&](const openvdb::Coord& ijk) { return objects.getValue(ijk) <= 0.0f; };
 
     // Bits, not a byte a voxel: the box is a widest radius each way (33 million voxels on average for
     // a 0.4 m layer on the 512^3 bunny) and the flood reaches only a shell of it.
-    BoxBits queued(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     mFlooded = BoxBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     mOpenAbove = BoxBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
     auto local = [&](const openvdb::Coord& ijk) { return ijk - mBox.lo; };
-    auto queueOnce = [&](const openvdb::Coord& ijk) {
-        const openvdb::Coord l = local(ijk);
-        if (queued.test(l[0], l[1], l[2])) return false;
-        queued.set(l[0], l[1], l[2]);
-        return true;
-    };
 
     struct Under { openvdb::Coord ijk; float old; Foot foot; };
     // The objects' voxels under the new snow, so phi_D stays a distance through the old surface (left
@@ -364,18 +356,26 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
             }
         });
     };
-    auto visit = [&](const openvdb::Coord& ijk) __attribute__((always_inline)) {
-        if (!queueOnce(ijk)) return;
+    // Bits found by word and bit through pointers held here, a neighbour's a stride away: the flood
+    // is a chain of dependent loads, and through the BoxBits (which the chunks' growth might have
+    // moved, for all the compiler knows) each test reloaded its index's terms and computed it anew.
+    BoxBits queuedBits(mBox.dim[0], mBox.dim[1], mBox.dim[2]);
+    std::uint64_t* const queued = queuedBits.words();
+    std::uint64_t* const taken = mFlooded.words();
+    std::uint64_t* const openAbove = mOpenAbove.words();
+    auto visit = [&](const openvdb::Coord& ijk, std::size_t word, int bit) __attribute__((always_inline)) {
+        const std::uint64_t mask = std::uint64_t(1) << bit;
+        if (queued[word] & mask) return;
+        queued[word] |= mask;
         const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
         if (d >= widest) return;
         const float old = phi.getValue(ijk);
-        if (old < -depth || objectAt(ijk)) return;
-        const openvdb::Coord l = local(ijk);
+        if (old < -depth || objects.getValue(ijk) <= 0.0f) return;
         if (old > reach) {  // free air past the reach: where plan()'s march may go (marchAirAbove)
-            mOpenAbove.set(l[0], l[1], l[2]);
+            openAbove[word] |= mask;
             return;
         }
-        mFlooded.set(l[0], l[1], l[2]);
+        taken[word] |= mask;
         if (flooded.back().ijk.size() == kFloodChunk) {
             takeFeet(flooded.back());
             flooded.emplace_back();  // a deque's elements stay where they are: the tasks keep theirs
@@ -388,20 +388,29 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     // Isolated: a thread waiting for the feet runs no other layer meanwhile, which would hold this one
     // up.
     tbb::this_task_arena::isolate([&] {
+        auto at = [&](const openvdb::Coord& ijk) {
+            const openvdb::Coord l = local(ijk);
+            return std::make_pair(mFlooded.wordOf(l[0], l[1], l[2]), l[2] & 63);
+        };
         const openvdb::Coord base = openvdb::Coord::floor(surfacePoint / mDx);
-        for (int i = 0; i < 8; ++i) visit(base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1));
+        for (int i = 0; i < 8; ++i) {
+            const openvdb::Coord ijk = base.offsetBy(i & 1, (i >> 1) & 1, (i >> 2) & 1);
+            const auto [word, bit] = at(ijk);
+            visit(ijk, word, bit);
+        }
+        // A flooded voxel has d < widest: its neighbours lie inside the box's two-voxel margin.
+        const std::size_t strideX = mFlooded.stride(0), strideY = mFlooded.stride(1);
         for (std::size_t c = 0; c < flooded.size(); ++c) {
             // The last chunk grows while it is read; visit() may add a chunk, never move one.
             for (std::size_t next = 0; next < flooded[c].ijk.size(); ++next) {
                 const openvdb::Coord ijk = flooded[c].ijk[next];
-                for (int axis = 0; axis < 3; ++axis) {
-                    for (int side = -1; side <= 1; side += 2) {
-                        openvdb::Coord n = ijk;
-                        n[axis] += side;
-                        // Outside the box d >= widest: such a voxel would stop there anyway.
-                        if (mBox.contains(n)) visit(n);
-                    }
-                }
+                const auto [word, bit] = at(ijk);
+                visit(ijk.offsetBy(-1, 0, 0), word - strideX, bit);
+                visit(ijk.offsetBy(1, 0, 0), word + strideX, bit);
+                visit(ijk.offsetBy(0, -1, 0), word - strideY, bit);
+                visit(ijk.offsetBy(0, 1, 0), word + strideY, bit);
+                visit(ijk.offsetBy(0, 0, -1), bit > 0 ? word : word - 1, (bit + 63) & 63);
+                visit(ijk.offsetBy(0, 0, 1), bit < 63 ? word : word + 1, (bit + 1) & 63);
             }
         }
         takeFeet(flooded.back());

@@ -47,14 +47,22 @@ public:
     template<typename MakeLocal, typename Body>
     void forEachSet(MakeLocal&& makeLocal, Body&& body) const
     {
+        forEachWord(makeLocal, [&](auto& local, int x, int y, int w, std::uint64_t bits) {
+            for (; bits; bits &= bits - 1) body(local, x, y, w * 64 + __builtin_ctzll(bits));
+        });
+    }
+
+    /// body(local, x, y, w, bits) for every word of a z-line with a voxel set, bits its voxels
+    /// w * 64 + i (bit i), as forEachSet(): a caller that can rule voxels out 64 at a time does so.
+    template<typename MakeLocal, typename Body>
+    void forEachWord(MakeLocal&& makeLocal, Body&& body) const
+    {
         tbb::parallel_for(tbb::blocked_range<int>(0, mNx, 1), [&](const tbb::blocked_range<int>& r) {
             auto local = makeLocal();
             for (int x = r.begin(); x != r.end(); ++x) {
                 for (int y = 0; y < mNy; ++y) {
                     for (int w = 0; w < mWords; ++w) {
-                        for (std::uint64_t bits = mBits[word(x, y, w)]; bits; bits &= bits - 1) {
-                            body(local, x, y, w * 64 + __builtin_ctzll(bits));
-                        }
+                        if (const std::uint64_t bits = mBits[word(x, y, w)]) body(local, x, y, w, bits);
                     }
                 }
             }

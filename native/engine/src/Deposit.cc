@@ -495,11 +495,10 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
         // so the sums over mVoxels come out as they did.
         tbb::enumerable_thread_specific<std::vector<Under>> found;
         auto readers = [&] { return std::make_pair(mPhi.reader(surface), mObjects.reader(solid)); };
-        candidates.forEachSet(readers, [&](auto& task, int x, int y, int z) {
+        // A voxel of the objects among the candidates.
+        auto testUnder = [&](auto& task, const openvdb::Coord& ijk) {
             auto& [phiAcc, obj] = task;
-            auto isObject = [&](const openvdb::Coord& ijk) { return obj.getValue(ijk) <= 0.0f; };
-            const openvdb::Coord ijk = mBox.lo.offsetBy(x, y, z);
-            if (!isObject(ijk)) return;  // most candidates: before the distance's square root
+            auto isObject = [&](const openvdb::Coord& c) { return obj.getValue(c) <= 0.0f; };
             const double d = (ijk.asVec3d() * mDx - surfacePoint).length();
             if (d >= widest) return;
             const float old = phiAcc.getValue(ijk);
@@ -521,9 +520,26 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
             if (!beneath) return;
             const Foot foot = footOf(phiAcc, ijk, old);
             if (foot.stable > 0.0) found.local().push_back({ijk, old, foot});
+        };
+        candidates.forEachWord(readers, [&](auto& task, int x, int y, int w, std::uint64_t bits) {
+            // The objects' voxels among them first, a z-run of phi_S's window at a time: most candidates
+            // are free (86% on Figure 11's layers), and looked at one by one they took most of this
+            // search's time.
+            const int first = w * 64, last = std::min(first + 63, mBox.dim[2] - 1);
+            std::uint64_t inside = 0;
+            openvdb::Coord at = mBox.lo.offsetBy(x, y, 0);
+            for (int z = first, run; z <= last; z += run) {
+                at[2] = mBox.lo[2] + z;
+                run = std::min(8 - (at[2] & 7), last + 1 - z);
+                if (!((bits >> (z - first)) & ((std::uint64_t(1) << run) - 1))) continue;
+                const float* values = mObjects.valueAt(at);
+                for (int i = 0; i < run; ++i) inside |= std::uint64_t(values[i] <= 0.0f) << (z - first + i);
+            }
+            for (bits &= inside; bits; bits &= bits - 1) testUnder(task, mBox.lo.offsetBy(x, y, first + __builtin_ctzll(bits)));
         });
         for (const auto& some : found) under.insert(under.end(), some.begin(), some.end());
     };
+
     // The free voxels near the surface joined to x_s through such voxels (never through the air, so
     // never to another surface across a gap), breadth first. A voxel is looked at once, when first
     // reached (the order of first visits is what fixes the order of the sums in measure()), and only

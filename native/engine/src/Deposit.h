@@ -181,6 +181,13 @@ private:
             }
         };
         Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }
+        /// Where the value at @a ijk (which must lie in the window) is kept: the values after it up to
+        /// its block's z face follow it.
+        const float* valueAt(const openvdb::Coord& ijk) const
+        {
+            return mTable[mBlocks.at(openvdb::Coord(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3))] +
+                   (((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
+        }
 
     private:
         Box mBlocks;  ///< in block coordinates (voxel >> 3)

@@ -3,6 +3,7 @@
 #include "BoxBits.h"
 #include "FootLimits.h"
 #include "TreeOrder.h"
+#include "RadixQueue.h"
 
 #include <openvdb/tools/Interpolation.h>
 
@@ -14,7 +15,6 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <queue>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -140,17 +140,6 @@ inline double eikonalUpdate(double a[3], double dx)
     const double sum = a[0] + a[1] + a[2], squares = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
     return (sum + std::sqrt(std::max(sum * sum - 3.0 * (squares - dx * dx), 0.0))) / 3.0;
 }
-
-/// A box voxel's index and its value, smallest value first (ties by index, which orders as the
-/// coordinates do, so the order never depends on anything but the grid): the fast march's frontier.
-struct LaterEntry
-{
-    bool operator()(const std::pair<float, std::size_t>& a, const std::pair<float, std::size_t>& b) const
-    {
-        return a.first > b.first || (a.first == b.first && b.second < a.second);
-    }
-};
-using NearestFirst = std::priority_queue<std::pair<float, std::size_t>, std::vector<std::pair<float, std::size_t>>, LaterEntry>;
 
 /// measureDeposit()'s margin past the sphere: see there.
 double measureMargin(double dx) { return 0.5 * dx; }
@@ -724,7 +713,12 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
     // weighs the gradient at the crossing, then counted two or three times the snow).
     //
     // Every voxel the march reaches has d < widest, so it and its six neighbours lie in the box. The
-    // frontier holds box indices, which order as the coordinates do (its ties).
+    // frontier is a radix heap (RadixQueue.h) of box indices by value, not a binary heap by value and
+    // index (a fifth of the march's time): the march ends where no update lowers a voxel any more, and
+    // that state does not depend on the order of the updates (an update takes only neighbours below
+    // the value it gives, so what each voxel ends with follows from those below it; the digests of
+    // Figures 9-12 came out the same). The queue takes keys of 0 or more: the upwind values are clamped
+    // at 0 anyway.
     auto phi = mPhi.reader(mSurface);
     auto objects = mObjects.reader(mSolid);
     auto coordOf = [&](std::size_t i) {
@@ -757,7 +751,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
     // looked at every neighbour of its voxels and kept those that are such air (mOpenAbove: nothing is
     // written there yet), so for them the test is six bits; the objects' voxels under the layer are
     // tested one neighbour at a time. (Tested so for all, the edges took a fifth of Figure 10's march.)
-    NearestFirst queue;
+    RadixQueue queue;
     for (const auto& [ijk, v] : plan.writes) {
         const openvdb::Coord l = ijk - mBox.lo;
         if (mFlooded.test(l[0], l[1], l[2])) {
@@ -765,7 +759,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
             if (mOpenAbove.test(l[0] - 1, l[1], l[2]) || mOpenAbove.test(l[0] + 1, l[1], l[2]) ||
                 mOpenAbove.test(l[0], l[1] - 1, l[2]) || mOpenAbove.test(l[0], l[1] + 1, l[2]) ||
                 mOpenAbove.test(l[0], l[1], l[2] - 1) || mOpenAbove.test(l[0], l[1], l[2] + 1)) {
-                queue.emplace(v, mBox.at(ijk));
+                queue.push(std::max(v, 0.0f), mBox.at(ijk));
             }
             continue;
         }
@@ -778,16 +772,15 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
                 edge = open(written.step(here, ijk, axis, side), n);
             }
         }
-        if (edge) queue.emplace(v, mBox.at(ijk));
+        if (edge) queue.push(std::max(v, 0.0f), mBox.at(ijk));
     }
     const float band = 0.999f * mBand;
     std::vector<openvdb::Coord> air;
     while (!queue.empty()) {
-        const auto [v, at] = queue.top();
-        queue.pop();
+        const auto [v, at] = queue.pop();
         const openvdb::Coord ijk = coordOf(at);
         const std::size_t here = written.slot(ijk);
-        if (v > value(here, ijk)) continue;  // superseded
+        if (v > std::max(value(here, ijk), 0.0f)) continue;  // superseded
         for (int axis = 0; axis < 3; ++axis) {
             for (int side = -1; side <= 1; side += 2) {
                 openvdb::Coord n = ijk;
@@ -810,7 +803,7 @@ void DrapedLayer::marchAirAbove(DepositPlan& plan, Store& written) const
                 if (!(f & Written::kWritten)) air.push_back(n);
                 f |= Written::kWritten;
                 written.value(s) = u;
-                queue.emplace(u, mBox.at(n));
+                queue.push(u, mBox.at(n));
             }
         }
     }

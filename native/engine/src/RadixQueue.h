@@ -1,5 +1,5 @@
-// Internal: a monotone priority queue for Dijkstra searches with non-negative float keys (the rim
-// taper's, DrapedLayer).
+// Internal: a monotone priority queue for Dijkstra searches with non-negative float keys (a draped
+// layer's rim taper and air march, DrapedLayer).
 #pragma once
 
 #include <cstdint>
@@ -13,7 +13,9 @@ namespace snow::_internal {
 /// A monotone priority queue of voxels (a radix heap) by non-negative float key: each key pushed is at
 /// least the last one popped, as in a Dijkstra search with steps >= 0. Non-negative floats order as
 /// their bits do; a key goes to the bucket of the highest bit in which it differs from the last popped
-/// key, and a push or pop costs O(1) amortized instead of a binary heap's O(log n) cache misses.
+/// key, and a push or pop costs O(1) amortized instead of a binary heap's O(log n) cache misses. A key
+/// below the last popped one (a rounding in the air march's updates) is still popped, if out of turn:
+/// the searches here end in the same state in any order.
 class RadixQueue
 {
 public:

@@ -11,6 +11,7 @@ add_library(snowengine STATIC
   engine/src/DepositRounds.cc
   engine/src/DepositRule.cc
   engine/src/Deposit.cc
+  engine/src/DepositWrites.cc
   engine/src/DrapedLayerStore.cc
   engine/src/DrapedLayerTaper.cc
   engine/src/MaskedReinitializer.cc

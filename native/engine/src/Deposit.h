@@ -60,7 +60,7 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
 openvdb::CoordBBox planReads(const openvdb::FloatGrid& surface, const DepositShape& shape);
 
 /// Write a plan into phi_D, marking every written voxel in @a changed; each leaf is given to @a backup
-/// (if any) before it is first written. Returns the box of the voxels written.
+/// (if any) before it is first written. Returns the box of the voxels written (DepositWrites.cc).
 openvdb::CoordBBox applyPlan(openvdb::FloatGrid& surface, openvdb::MaskGrid& changed, const DepositPlan& plan,
                              LeafBackup* backup = nullptr);
 

@@ -163,7 +163,7 @@ private:
                 const openvdb::Coord b(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3);
                 const Window& w = *window;
                 if (!w.mBlocks.contains(b)) return outside(ijk);
-                return w.mTable[w.mBlocks.at(b)][((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7)];
+                return w.mTable[w.mBlocks.at(b)][offsetIn(ijk)];
             }
             float outside(const openvdb::Coord& ijk) const;  ///< out of line: keeps getValue() inlined
             /// The @a n values from @a ijk along z, into @a out: one table lookup where they lie in one
@@ -173,7 +173,7 @@ private:
                 const Window& w = *window;
                 const openvdb::Coord b(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3);
                 if ((ijk[2] & 7) + n <= 8 && w.mBlocks.contains(b)) {
-                    const float* at = w.mTable[w.mBlocks.at(b)] + (((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
+                    const float* at = w.mTable[w.mBlocks.at(b)] + offsetIn(ijk);
                     for (int i = 0; i < n; ++i) out[i] = at[i];
                     return;
                 }
@@ -181,12 +181,13 @@ private:
             }
         };
         Reader reader(const openvdb::FloatGrid& grid) const { return Reader{this, grid.getConstAccessor()}; }
+        /// Where @a ijk lies in its block: a leaf's offset (blocks are leaf-sized, z fastest).
+        static openvdb::Index offsetIn(const openvdb::Coord& ijk) { return openvdb::FloatTree::LeafNodeType::coordToOffset(ijk); }
         /// Where the value at @a ijk (which must lie in the window) is kept: the values after it up to
         /// its block's z face follow it.
         const float* valueAt(const openvdb::Coord& ijk) const
         {
-            return mTable[mBlocks.at(openvdb::Coord(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3))] +
-                   (((ijk[0] & 7) << 6) | ((ijk[1] & 7) << 3) | (ijk[2] & 7));
+            return mTable[mBlocks.at(openvdb::Coord(ijk[0] >> 3, ijk[1] >> 3, ijk[2] >> 3))] + offsetIn(ijk);
         }
 
     private:

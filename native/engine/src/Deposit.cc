@@ -294,16 +294,25 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     };
     constexpr std::size_t kFloodChunk = 512;
     const FootLimits limits(angleOfRepose, kRimMarginDeg);
-    auto footOf = [&](auto& phi, const openvdb::Coord& ijk, float old) {
+    // A foot in three steps, each a chain of square roots and divisions: where it lies (false: no
+    // gradient to follow), the slope there, and what that slope allows.
+    const Foot kNoFoot{1e30, 0.0, 0.0};
+    auto footPoint = [&](auto& phi, const openvdb::Coord& ijk, float old, openvdb::Vec3d& foot) {
         const openvdb::Vec3d g = gradient(phi, ijk);
         const double len = g.length();
-        if (len < 1e-9) return Foot{1e30, 0.0, 0.0};
-        const openvdb::Vec3d foot = ijk.asVec3d() - g / len * (double(old) / mDx);  // index space
-        const openvdb::Vec3d slope = centralSlope(phi, foot);
+        if (len < 1e-9) return false;
+        foot = ijk.asVec3d() - g / len * (double(old) / mDx);  // index space
+        return true;
+    };
+    auto footWithSlope = [&](const openvdb::Vec3d& foot, const openvdb::Vec3d& slope) {
         const double l = slope.length();
-        if (l < 1e-9) return Foot{1e30, 0.0, 0.0};
+        if (l < 1e-9) return kNoFoot;
         const auto [stable, slack] = limits.at(slope.z() / l);
         return Foot{(foot * mDx - surfacePoint).length(), stable, slack};
+    };
+    auto footOf = [&](auto& phi, const openvdb::Coord& ijk, float old) {
+        openvdb::Vec3d foot;
+        return footPoint(phi, ijk, old, foot) ? footWithSlope(foot, centralSlope(phi, foot)) : kNoFoot;
     };
 
     // Bits, not a byte a voxel: the box is a widest radius each way (33 million voxels on average for
@@ -383,12 +392,23 @@ DrapedLayer::DrapedLayer(const openvdb::FloatGrid& surface, const openvdb::Float
     std::deque<FloodChunk> flooded;
     flooded.emplace_back();
     tbb::task_group feetTasks;
+    // A chunk's feet step by step, each step over the whole chunk: one voxel's steps wait on each
+    // other's square roots and divisions, the chunk's voxels do not, and the processor overlaps them.
+    // (Voxel by voxel, the feet's time went mostly to waiting on those chains.) Each foot is computed as
+    // footOf() computes it.
     auto takeFeet = [&](FloodChunk& filled) {
-        feetTasks.run([this, &surface, &footOf, chunk = &filled] {
+        feetTasks.run([this, &surface, &footPoint, &footWithSlope, &kNoFoot, chunk = &filled] {
             auto acc = mPhi.reader(surface);
-            chunk->feet.resize(chunk->ijk.size());
-            for (std::size_t i = 0; i < chunk->ijk.size(); ++i) {
-                chunk->feet[i] = footOf(acc, chunk->ijk[i], chunk->old[i]);
+            const std::size_t n = chunk->ijk.size();
+            openvdb::Vec3d at[kFloodChunk], slope[kFloodChunk];
+            bool found[kFloodChunk];
+            for (std::size_t i = 0; i < n; ++i) found[i] = footPoint(acc, chunk->ijk[i], chunk->old[i], at[i]);
+            for (std::size_t i = 0; i < n; ++i) {
+                if (found[i]) slope[i] = centralSlope(acc, at[i]);
+            }
+            chunk->feet.resize(n);
+            for (std::size_t i = 0; i < n; ++i) {
+                chunk->feet[i] = found[i] ? footWithSlope(at[i], slope[i]) : kNoFoot;
                 chunk->stable += chunk->feet[i].stable > 0.0;
             }
         });

@@ -132,7 +132,12 @@ private:
 /// for the smaller neighbour values a_k along each axis.
 inline double eikonalUpdate(double a[3], double dx)
 {
-    std::sort(a, a + 3);
+    {  // sorted by minima and maxima: std::sort's branches on the march's values were mispredicted
+        const double lo = std::min(a[0], a[1]), hi = std::max(a[0], a[1]), z = a[2];
+        a[0] = std::min(lo, z);
+        a[1] = std::max(lo, std::min(hi, z));
+        a[2] = std::max(hi, z);
+    }
     double u = a[0] + dx;
     if (u <= a[1]) return u;
     u = 0.5 * (a[0] + a[1] + std::sqrt(std::max(2.0 * dx * dx - (a[0] - a[1]) * (a[0] - a[1]), 0.0)));

@@ -12,6 +12,7 @@ add_library(snowengine STATIC
   engine/src/DepositRule.cc
   engine/src/Deposit.cc
   engine/src/DepositWrites.cc
+  engine/src/DrapedLayer.cc
   engine/src/DrapedLayerStore.cc
   engine/src/DrapedLayerTaper.cc
   engine/src/MaskedReinitializer.cc

@@ -1,6 +1,7 @@
 // Internal: the local level-set raise of one deposit (paper section 4.5 done as a CSG union bounded to
-// the package sphere) and the layer draped where such a raise holds nothing; the re-initialization of
-// what a batch of them changed is MaskedReinitializer.h's.
+// the package sphere, Deposit.cc) and the layer draped where such a raise holds nothing (DrapedLayer.cc
+// and the DrapedLayer*.cc beside it); the re-initialization of what a batch of them changed is
+// MaskedReinitializer.h's.
 #pragma once
 
 #include "BlockSlots.h"
@@ -13,6 +14,7 @@
 
 #include <openvdb/openvdb.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <utility>
@@ -31,6 +33,10 @@ struct DepositShape
     ShapeFunction profile;
     double floor = 0.0;
 };
+
+/// Fraction of a voxel inside the surface, for a distance @a phi at its centre: what a deposit's and a
+/// layer's volumes sum (a one-voxel smeared Heaviside).
+inline double insideFraction(double phi, double dx) { return std::clamp(0.5 - phi / dx, 0.0, 1.0); }
 
 /// The voxels within @a reach (m) of the world point @a x every way (index space, @a dx a voxel): a box
 /// that holds every voxel whose centre lies within that sphere.

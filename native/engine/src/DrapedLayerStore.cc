@@ -1,6 +1,6 @@
 // Internal: a draped layer's windows on phi_D and phi_S and its air march's scratch (Deposit.h's
 // DrapedLayer::Window, WrittenByLines and WrittenByBlocks): how a layer reads and keeps voxels, apart
-// from what it computes with them (Deposit.cc).
+// from what it computes with them (DrapedLayer.cc).
 #include "Deposit.h"
 
 #include <algorithm>

@@ -1,5 +1,5 @@
 // Internal: a draped layer's rim taper (Deposit.h's DrapedLayer::taperAtRims): the highest layer each
-// voxel may take, a shortest-path search from the rims, serial or in parallel rounds (Deposit.cc builds
+// voxel may take, a shortest-path search from the rims, serial or in parallel rounds (DrapedLayer.cc builds
 // the layer round it).
 #include "Deposit.h"
 

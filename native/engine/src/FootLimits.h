@@ -1,4 +1,4 @@
-// Internal: the slope at a draped layer's foot and what it allows the layer (DrapedLayer, Deposit.cc).
+// Internal: the slope at a draped layer's foot and what it allows the layer (DrapedLayer.cc).
 #pragma once
 
 #include <openvdb/openvdb.h>

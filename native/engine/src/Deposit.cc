@@ -150,17 +150,16 @@ double measureDeposit(const openvdb::FloatGrid& surface, const DepositShape& sha
     // to a float).
     const double outside = 0.5 * dx * (1.0 + 1e-6);
     const RaisedVoxels raised(dx, surface.background(), measureMargin(dx), -0.5 * dx, outside, shape);
-    auto gain = [dx](float old, float updated) { return insideFraction(updated, dx) - insideFraction(old, dx); };
     if (!raised.bySlices()) {
         for (int x = raised.box().min()[0]; x <= raised.box().max()[0]; ++x) {
-            raised.slice(acc, x, [&](const openvdb::Coord&, float old, float updated) { added += gain(old, updated); });
+            raised.slice(acc, x, [&](const openvdb::Coord&, float old, float updated) { added += insideGain(old, updated, dx); });
         }
         return added * dx * dx * dx;
     }
     // Each slice's terms kept, then summed in the serial order: the same sum, bit for bit.
     std::vector<std::vector<double>> gained(std::size_t(raised.box().dim()[0]));
     raised.forEachBySlices(surface, [&](int k, const openvdb::Coord&, float old, float updated) {
-        gained[std::size_t(k)].push_back(gain(old, updated));
+        gained[std::size_t(k)].push_back(insideGain(old, updated, dx));
     });
     for (const std::vector<double>& terms : gained) {
         for (const double g : terms) added += g;
@@ -176,11 +175,10 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     // The new surface lies within r; its band within r + band.
     const RaisedVoxels raised(dx, surface.background(), surface.background(), -std::numeric_limits<double>::infinity(),
                               std::numeric_limits<double>::infinity(), shape);
-    auto gain = [dx](float old, float updated) { return insideFraction(updated, dx) - insideFraction(old, dx); };
     if (!raised.bySlices()) {
         for (int x = raised.box().min()[0]; x <= raised.box().max()[0]; ++x) {
             raised.slice(acc, x, [&](const openvdb::Coord& ijk, float old, float updated) {
-                plan.added += gain(old, updated);
+                plan.added += insideGain(old, updated, dx);
                 plan.writes.emplace_back(ijk, updated);
             });
         }
@@ -196,7 +194,7 @@ DepositPlan planDeposit(const openvdb::FloatGrid& surface, const DepositShape& s
     std::vector<Slice> slices(std::size_t(raised.box().dim()[0]));
     raised.forEachBySlices(surface, [&](int k, const openvdb::Coord& ijk, float old, float updated) {
         Slice& slice = slices[std::size_t(k)];
-        slice.gained.push_back(gain(old, updated));
+        slice.gained.push_back(insideGain(old, updated, dx));
         slice.writes.emplace_back(ijk, updated);
     });
     std::size_t count = 0;

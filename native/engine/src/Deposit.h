@@ -37,6 +37,8 @@ struct DepositShape
 /// Fraction of a voxel inside the surface, for a distance @a phi at its centre: what a deposit's and a
 /// layer's volumes sum (a one-voxel smeared Heaviside).
 inline double insideFraction(double phi, double dx) { return std::clamp(0.5 - phi / dx, 0.0, 1.0); }
+/// What lowering a voxel from @a old to @a updated adds to those volumes, in voxels.
+inline double insideGain(float old, float updated, double dx) { return insideFraction(updated, dx) - insideFraction(old, dx); }
 
 /// The voxels within @a reach (m) of the world point @a x every way (index space, @a dx a voxel): a box
 /// that holds every voxel whose centre lies within that sphere.

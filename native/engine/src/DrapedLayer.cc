@@ -360,7 +360,7 @@ double DrapedLayer::measure(double radius, double alpha, double height) const
     forEachChunk([&](std::size_t c, std::size_t begin, std::size_t end) {
         double sum = 0.0;  // summed here, stored once: neighbouring chunks share a cache line
         forEachLowered(begin, end, radius, alpha, height, [&](const Voxel& v, float updated) {
-            sum += insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+            sum += insideGain(v.old, updated, mDx);
         });
         partial[c] = sum;
     });
@@ -504,7 +504,7 @@ DepositPlan DrapedLayer::planWith(double radius, double alpha, double height) co
     forEachChunk([&](std::size_t c, std::size_t begin, std::size_t end) {
         std::size_t at = start[c];
         forEachLowered(begin, end, radius, alpha, height, [&](const Voxel& v, float updated) {
-            gained[at] = insideFraction(updated, mDx) - insideFraction(v.old, mDx);
+            gained[at] = insideGain(v.old, updated, mDx);
             plan.writes[at++] = {v.ijk, updated};
             const std::size_t s = written.slot(v.ijk);  // each voxel's own: no two tasks share one
             written.flags(s) = Written::kWritten;

@@ -94,7 +94,7 @@ openvdb::BBoxd insideWorldBox(const openvdb::FloatGrid& grid)
         leaves.leafRange(), openvdb::CoordBBox(),
         [](const auto& range, openvdb::CoordBBox inside) {
             for (auto leaf = range.begin(); leaf; ++leaf) {
-                if (!inside.empty() && inside.isInside(leaf->getNodeBoundingBox())) continue;
+                if (inside.isInside(leaf->getNodeBoundingBox())) continue;  // never, while the box is empty
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {
                     if (*it < 0.0f) inside.expand(it.getCoord());
                 }
